@@ -1,0 +1,1 @@
+//! Benchmark states shared by the criterion benches.

@@ -1,0 +1,37 @@
+//! The user-facing error of the command line: one line, naming the problem and the fix.
+
+use std::path::PathBuf;
+
+/// Everything that can stop a command. Bad input exits with code 2.
+#[derive(Debug, thiserror::Error)]
+pub enum CliError {
+    /// A file could not be read.
+    #[error("cannot read {path}: {source}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// A file could not be written.
+    #[error("cannot write {path}: {source}")]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// An input file is malformed or holds an invalid value.
+    #[error("{0}")]
+    Input(String),
+}
+
+impl CliError {
+    /// Process exit code: 2 for bad input or unreadable files, 1 for failures writing output.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            CliError::Read { .. } | CliError::Input(_) => 2,
+            CliError::Write { .. } => 1,
+        }
+    }
+}

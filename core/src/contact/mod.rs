@@ -1,0 +1,202 @@
+//! The Perram-Wertheim (PW) contact kernel for two ellipsoids with harmonic overlap energy.
+//!
+//! For bodies A and B with centres `r_A`, `r_B` and inverse belonging matrices `B_A^-1`,
+//! `B_B^-1` (world frame), let `r = r_B - r_A`, `G(l) = (1-l) B_A^-1 + l B_B^-1` and
+//! `F(l) = l (1-l) r^T G(l)^-1 r`. `F` is concave on `[0, 1]`; its maximiser is `lambda` and
+//! `mu = sqrt(F(lambda))` is the factor by which both bodies must be scaled about their centres
+//! to touch (spheres: `mu = |r| / (R_A + R_B)`).
+//!
+//! * contact point of the scaled bodies `r_C = r_A + (1-lambda) B_A^-1 G^-1 r`;
+//! * energy `V = (k_e/2)(1 - mu)^2` for `mu < 1`, else 0 (seed eq. 1.25);
+//! * force on A (seed eq. A.8, the exact `-dV/dr_A`):
+//!   `f_A = -k_e (1-mu) lambda (1-lambda) G^-1 r / mu`, `f_B = -f_A`;
+//! * torques about each centre `tau_A = (r_C - r_A) x f_A`, `tau_B = (r_C - r_B) x f_B`: the
+//!   lever goes to the *scaled* contact point, which makes them the exact `-dV/dtheta`.
+//!
+//! `lambda` is found by a safeguarded, bracketed Newton iteration on `F'` (see [`solve`]),
+//! which terminates in a bounded number of steps for any finite input. Two paths compute
+//! `F'`: [`spheroid`] from the four invariants `r.r, r.u_A, r.u_B, u_A.u_B` (no 3x3 inverse per
+//! iteration), and [`general`] with 3x3 matrices for triaxial ellipsoids. Both are plain
+//! functions over plain data, usable from any backend and from `no_std` code.
+
+pub mod general;
+pub mod solve;
+pub mod spheroid;
+
+use crate::math::{Mat3, Real, Vec3, sqrt};
+use crate::orientation::Quat;
+use crate::shape::Ellipsoid;
+
+pub use general::EllipsoidFrame;
+pub use spheroid::SpheroidFrame;
+
+/// Options of one contact evaluation.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ContactOptions {
+    /// Starting value for `lambda` (for instance the previous step's value of this pair).
+    /// `None` starts from the sphere-equivalent estimate. Values outside `(0, 1)` are clamped.
+    pub guess: Option<Real>,
+    /// Return `None` as soon as the pair is known not to overlap: when `|r|` exceeds the sum of
+    /// bounding radii, or when `F` at any iterate reaches 1 (`F(lambda) >= F(l)` for every
+    /// `l`, so then `mu >= 1`). With `false` the solve always runs to convergence, so `mu`,
+    /// `lambda` and `r_C` are exact for separated pairs too.
+    pub reject_separated: bool,
+}
+
+/// The maximiser of `F` and what the forces need.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PwSolution {
+    /// `lambda = argmax F` in `[0, 1]`.
+    pub lambda: Real,
+    /// `G(lambda)^-1 r`.
+    pub y: Vec3,
+    /// Iterations the solve took (evaluations of `F'`).
+    pub iterations: u32,
+}
+
+/// Geometry, energy, forces and torques of one pair.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Contact {
+    /// Perram-Wertheim rescaling factor (`< 1`: overlap).
+    pub mu: Real,
+    /// Maximiser of `F` in `[0, 1]` (A and B swapped: `1 - lambda`).
+    pub lambda: Real,
+    /// `r_C - r_A`: lever from A's centre to the contact point of the scaled bodies.
+    pub lever_a: Vec3,
+    /// `r_C - r_B`.
+    pub lever_b: Vec3,
+    /// Overlap energy `(k_e/2)(1-mu)^2`, in units of `k_e` (0 if `mu >= 1`).
+    pub energy: Real,
+    /// Elastic force on A (0 if `mu >= 1`).
+    pub f_a: Vec3,
+    /// Elastic torque on A about its centre.
+    pub tau_a: Vec3,
+    /// Elastic force on B, `-f_a`.
+    pub f_b: Vec3,
+    /// Elastic torque on B about its centre.
+    pub tau_b: Vec3,
+    /// Iterations of the `lambda` solve.
+    pub iterations: u32,
+}
+
+impl Contact {
+    /// Whether the pair overlaps (`mu < 1`).
+    pub fn overlapping(&self) -> bool {
+        self.mu < 1.0
+    }
+
+    /// The contact point `r_C` for A's centre at `r_a`.
+    pub fn contact_point(&self, r_a: &Vec3) -> Vec3 {
+        r_a + self.lever_a
+    }
+
+    /// Builds the contact from a converged solve; `lever_a = (1-lambda) B_A^-1 y`.
+    pub fn from_solution(r: &Vec3, sol: &PwSolution, lever_a: Vec3, k_e: Real) -> Contact {
+        let l = sol.lambda;
+        let ll = l * (1.0 - l);
+        let mu = sqrt(ll * r.dot(&sol.y));
+        let lever_b = lever_a - r;
+        let (energy, f_a) = if mu < 1.0 {
+            let om = 1.0 - mu;
+            (0.5 * k_e * om * om, sol.y * (-k_e * om * ll / mu))
+        } else {
+            (0.0, Vec3::zeros())
+        };
+        let f_b = -f_a;
+        Contact {
+            mu,
+            lambda: l,
+            lever_a,
+            lever_b,
+            energy,
+            f_a,
+            tau_a: lever_a.cross(&f_a),
+            f_b,
+            tau_b: lever_b.cross(&f_b),
+            iterations: sol.iterations,
+        }
+    }
+}
+
+/// Contact of two spheroids (fast path); `r = r_B - r_A` (for instance a minimum image).
+/// `None` only with `reject_separated` for a pair that does not overlap.
+pub fn contact_spheroids(
+    r: &Vec3,
+    a: &SpheroidFrame,
+    b: &SpheroidFrame,
+    k_e: Real,
+    opts: ContactOptions,
+) -> Option<Contact> {
+    let sol = spheroid::solve(r, a, b, opts)?;
+    let lever_a = a.apply_inverse_belonging(&sol.y) * (1.0 - sol.lambda);
+    Some(Contact::from_solution(r, &sol, lever_a, k_e))
+}
+
+/// Contact of two general ellipsoids; `r = r_B - r_A`.
+/// `None` only with `reject_separated` for a pair that does not overlap.
+pub fn contact_ellipsoids(
+    r: &Vec3,
+    a: &EllipsoidFrame,
+    b: &EllipsoidFrame,
+    k_e: Real,
+    opts: ContactOptions,
+) -> Option<Contact> {
+    let sol = general::solve(r, a, b, opts)?;
+    let lever_a = a.binv * sol.y * (1.0 - sol.lambda);
+    Some(Contact::from_solution(r, &sol, lever_a, k_e))
+}
+
+/// Contact of two bodies given by centre, orientation and shape. Takes the spheroid fast path
+/// when both shapes are spheroids (`b == c`), the general path otherwise.
+pub fn contact(
+    r_a: &Vec3,
+    q_a: Quat,
+    shape_a: &Ellipsoid,
+    r_b: &Vec3,
+    q_b: Quat,
+    shape_b: &Ellipsoid,
+    k_e: Real,
+    opts: ContactOptions,
+) -> Option<Contact> {
+    let r = r_b - r_a;
+    if shape_a.is_spheroid() && shape_b.is_spheroid() {
+        let a = SpheroidFrame::new(shape_a, q_a.axis_x());
+        let b = SpheroidFrame::new(shape_b, q_b.axis_x());
+        contact_spheroids(&r, &a, &b, k_e, opts)
+    } else {
+        let a = EllipsoidFrame::new(shape_a, &q_a.to_matrix());
+        let b = EllipsoidFrame::new(shape_b, &q_b.to_matrix());
+        contact_ellipsoids(&r, &a, &b, k_e, opts)
+    }
+}
+
+/// Sphere-equivalent starting value `rho_A / (rho_A + rho_B)` with `rho^2 = rhat^T B^-1 rhat`,
+/// the extent of each body along the line of centres (exact for spheres).
+pub(crate) fn cold_guess(rho2_a: Real, rho2_b: Real) -> Real {
+    let (ra, rb) = (sqrt(rho2_a), sqrt(rho2_b));
+    ra / (ra + rb)
+}
+
+/// `true` when the bounding spheres are disjoint (the pair cannot overlap).
+#[inline]
+pub(crate) fn bounding_spheres_apart(r: &Vec3, bound_a: Real, bound_b: Real) -> bool {
+    let s = bound_a + bound_b;
+    r.norm_squared() >= s * s
+}
+
+/// Symmetric 3x3 matrix from its inverse-belonging construction; re-exported for the general path.
+pub(crate) fn sym_inverse(m: &Mat3) -> Mat3 {
+    // Cofactor inverse: symmetric positive-definite input, no pivoting needed.
+    let (a, b, c) = (m[(0, 0)], m[(0, 1)], m[(0, 2)]);
+    let (d, e) = (m[(1, 1)], m[(1, 2)]);
+    let f = m[(2, 2)];
+    let c00 = d * f - e * e;
+    let c01 = c * e - b * f;
+    let c02 = b * e - c * d;
+    let c11 = a * f - c * c;
+    let c12 = b * c - a * e;
+    let c22 = a * d - b * b;
+    let det = a * c00 + b * c01 + c * c02;
+    let inv = 1.0 / det;
+    Mat3::new(c00, c01, c02, c01, c11, c12, c02, c12, c22) * inv
+}
