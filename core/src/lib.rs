@@ -27,6 +27,7 @@ compile_error!("spherojam-core needs feature `std` or feature `libm` for its mat
 pub mod contact;
 pub mod math;
 pub mod orientation;
+pub mod rng;
 pub mod shape;
 
 pub use contact::{Contact, ContactOptions};

@@ -92,3 +92,23 @@ fn rejection_is_exact() {
         }
     }
 }
+
+/// Beyond the checker: a correct float64 kernel sits at round-off, `mu` within 1e-14
+/// relative, `lambda` within 1e-14, and forces within `1e-14 / (1 - mu)` relative (the factor
+/// `1 - mu` loses digits near tangency).
+#[test]
+fn kernel_is_at_float64_accuracy() {
+    for case in public_cases() {
+        let (a, b) = (&case.a, &case.b);
+        let c = contact(&a.r, a.q, &a.shape, &b.r, b.q, &b.shape, case.k_e, ContactOptions::default())
+            .unwrap();
+        let e = &case.expected;
+        assert!((c.mu - e.mu).abs() <= 1e-14 * e.mu, "{}: mu {} vs {}", case.id, c.mu, e.mu);
+        assert!((c.lambda - e.lambda).abs() <= 1e-14, "{}: lambda {} vs {}", case.id, c.lambda, e.lambda);
+        if e.overlap {
+            let tol = 1e-14 / (1.0 - e.mu) + 1e-14;
+            let err = (c.f_a - e.f_a).norm() / e.f_a.norm();
+            assert!(err <= tol, "{}: f_A relative error {err:.3e} > {tol:.3e}", case.id);
+        }
+    }
+}

@@ -184,7 +184,7 @@ pub(crate) fn bounding_spheres_apart(r: &Vec3, bound_a: Real, bound_b: Real) -> 
     r.norm_squared() >= s * s
 }
 
-/// Symmetric 3x3 matrix from its inverse-belonging construction; re-exported for the general path.
+/// Inverse of a symmetric positive-definite 3x3 matrix by cofactors.
 pub(crate) fn sym_inverse(m: &Mat3) -> Mat3 {
     // Cofactor inverse: symmetric positive-definite input, no pivoting needed.
     let (a, b, c) = (m[(0, 0)], m[(0, 1)], m[(0, 2)]);

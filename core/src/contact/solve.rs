@@ -22,8 +22,8 @@ pub struct Eval {
     pub g: Real,
     /// Its derivative.
     pub dg: Real,
-    /// `F(l)`, a lower bound of `mu^2`.
-    pub f: Real,
+    /// `F(l) >= 1`: since `F(l)` is a lower bound of `mu^2`, the pair does not overlap.
+    pub separated: bool,
 }
 
 /// Finds the maximiser in `[0, 1]` starting from `x0`. Returns `(lambda, evaluations)`, or
@@ -42,7 +42,7 @@ pub fn maximise(
     while n < MAX_ITERATIONS {
         let e = eval(x);
         n += 1;
-        if reject_separated && e.f >= 1.0 {
+        if reject_separated && e.separated {
             return None;
         }
         if e.g == 0.0 {
@@ -53,14 +53,23 @@ pub fn maximise(
         } else {
             hi = x;
         }
-        let newton = x - e.g / e.dg;
+        let step = e.g / e.dg;
+        if step.abs() < STEP_TOLERANCE {
+            // Converged: the Newton step is below the tolerance (and may not even move `x`,
+            // which the bracket test below would misread as leaving the bracket).
+            x -= step;
+            break;
+        }
+        let newton = x - step;
         let accept =
             e.dg != 0.0 && newton > lo && newton < hi && (2.0 * e.g).abs() <= (dx_old * e.dg).abs();
         dx_old = dx;
         let next = if accept { newton } else { 0.5 * (lo + hi) };
         dx = next - x;
         x = next;
-        if dx.abs() < STEP_TOLERANCE || hi - lo < Real::EPSILON {
+        // A small bisection step says only that the bracket is small, not that `x` is
+        // accurate: stop on it only once the bracket is at round-off.
+        if (accept && dx.abs() < STEP_TOLERANCE) || hi - lo < 4.0 * Real::EPSILON {
             break;
         }
     }

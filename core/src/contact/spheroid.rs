@@ -89,7 +89,7 @@ impl Invariants {
         }
     }
 
-    /// `g = P'Q - PQ'`, its derivative and `F = P/Q` at `l`.
+    /// `g = P'Q - PQ'`, its derivative, and whether `F = P/Q >= 1` at `l`.
     #[inline]
     fn eval(&self, l: Real) -> Eval {
         let Invariants { rr, ta, tb, k, e, ba2, ds, da, db, .. } = *self;
@@ -116,7 +116,8 @@ impl Invariants {
         let p0 = l0 * n0;
         let p1 = l1 * n0 + l0 * n1;
         let p2 = -2.0 * n0 + 2.0 * l1 * n1 + l0 * n2;
-        Eval { g: p1 * q0 - p0 * q1, dg: p2 * q0 - p0 * q2, f: p0 / q0 }
+        // `Q > 0`, so `F = P/Q >= 1` is `P >= Q`: no division.
+        Eval { g: p1 * q0 - p0 * q1, dg: p2 * q0 - p0 * q2, separated: p0 >= q0 }
     }
 
     /// `G(l)^-1 r` by the Woodbury identity.
