@@ -28,7 +28,8 @@ fn kernel(c: &mut Criterion) {
             b.iter(|| {
                 let mut e = 0.0;
                 for p in &pairs {
-                    e += contact_ellipsoids(&p.r, &p.ga, &p.gb, 1.0, opts).map_or(0.0, |c| c.energy);
+                    e +=
+                        contact_ellipsoids(&p.r, &p.ga, &p.gb, 1.0, opts).map_or(0.0, |c| c.energy);
                 }
                 black_box(e)
             })

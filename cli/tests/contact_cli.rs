@@ -10,7 +10,8 @@ fn bin() -> Command {
 }
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("spherojam-contact-cli-{}-{name}", std::process::id()));
+    let dir =
+        std::env::temp_dir().join(format!("spherojam-contact-cli-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir
@@ -28,7 +29,8 @@ fn writes_the_checker_format() {
     let out = dir.join("out.json");
     let st = bin().arg("contact").arg(&cases).arg("-o").arg(&out).status().unwrap();
     assert!(st.success());
-    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
     assert_eq!(v["suite"], "mine");
     let c = &v["cases"][0];
     assert_eq!(c["id"], "c1");
@@ -57,12 +59,28 @@ fn bad_input_is_a_one_line_error_with_exit_code_2() {
     expect_error("json", "{not json", "not valid JSON");
     expect_error("nocases", "{}", "missing array `cases`");
     expect_error("k_e", &GOOD.replace("\"k_e\": 1.0", "\"k_e\": \"x\""), "case c1: field `k_e`");
-    expect_error("k_e_neg", &GOOD.replace("\"k_e\": 1.0", "\"k_e\": -1"), "case c1: field `k_e` must be > 0");
+    expect_error(
+        "k_e_neg",
+        &GOOD.replace("\"k_e\": 1.0", "\"k_e\": -1"),
+        "case c1: field `k_e` must be > 0",
+    );
     expect_error("r", &GOOD.replace("[0.9, 0, 0]", "[0.9, 0]"), "case c1, body B: field `r`");
-    expect_error("q", &GOOD.replace("\"q\": [1, 0, 0, 0]}}", "\"q\": [2, 0, 0, 0]}}"), "case c1, body B: field `q`");
-    expect_error("alpha", &GOOD.replace("\"alpha\": 1.0", "\"alpha\": 0"), "case c1, body A: alpha must be > 0");
+    expect_error(
+        "q",
+        &GOOD.replace("\"q\": [1, 0, 0, 0]}}", "\"q\": [2, 0, 0, 0]}}"),
+        "case c1, body B: field `q`",
+    );
+    expect_error(
+        "alpha",
+        &GOOD.replace("\"alpha\": 1.0", "\"alpha\": 0"),
+        "case c1, body A: alpha must be > 0",
+    );
     expect_error("missing_b", &GOOD.replace("\"B\"", "\"C\""), "case c1: missing field `B`");
-    expect_error("same_centre", &GOOD.replace("[0.9, 0, 0]", "[0, 0, 0]"), "centres of A and B coincide");
+    expect_error(
+        "same_centre",
+        &GOOD.replace("[0.9, 0, 0]", "[0, 0, 0]"),
+        "centres of A and B coincide",
+    );
     let dir = scratch("missing");
     let o = bin().arg("contact").arg(dir.join("nope.json")).output().unwrap();
     assert_eq!(o.status.code(), Some(2));

@@ -16,6 +16,7 @@
 //! * Units: lengths in small-particle diameters (small `R = 0.5`), energies in `k_e`.
 #![no_std]
 #![warn(missing_docs)]
+#![warn(clippy::std_instead_of_core, clippy::std_instead_of_alloc, clippy::alloc_instead_of_core)]
 
 extern crate alloc;
 #[cfg(feature = "std")]

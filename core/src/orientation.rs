@@ -47,17 +47,6 @@ impl Quat {
         Quat { w: self.w * n, x: self.x * n, y: self.y * n, z: self.z * n }
     }
 
-    /// Hamilton product `self * rhs` (apply `rhs` first, then `self`).
-    pub fn mul(self, r: Quat) -> Quat {
-        let (a, b) = (self, r);
-        Quat {
-            w: a.w * b.w - a.x * b.x - a.y * b.y - a.z * b.z,
-            x: a.w * b.x + a.x * b.w + a.y * b.z - a.z * b.y,
-            y: a.w * b.y - a.x * b.z + a.y * b.w + a.z * b.x,
-            z: a.w * b.z + a.x * b.y - a.y * b.x + a.z * b.w,
-        }
-    }
-
     /// Rotation matrix `R(q)` (body to world) of a unit quaternion.
     pub fn to_matrix(self) -> Mat3 {
         let Quat { w, x, y, z } = self;
@@ -89,12 +78,26 @@ impl Quat {
     /// `omega`.
     pub fn derivative(self, omega: &Vec3) -> Quat {
         let o = Quat { w: 0.0, x: 0.5 * omega.x, y: 0.5 * omega.y, z: 0.5 * omega.z };
-        o.mul(self)
+        o * self
     }
 
     /// `self + h * d`, component-wise (an Euler step; normalise afterwards).
     pub fn add_scaled(self, d: Quat, h: Real) -> Quat {
         Quat { w: self.w + h * d.w, x: self.x + h * d.x, y: self.y + h * d.y, z: self.z + h * d.z }
+    }
+}
+
+impl core::ops::Mul for Quat {
+    type Output = Quat;
+    /// Hamilton product `self * rhs` (apply `rhs` first, then `self`).
+    fn mul(self, b: Quat) -> Quat {
+        let a = self;
+        Quat {
+            w: a.w * b.w - a.x * b.x - a.y * b.y - a.z * b.z,
+            x: a.w * b.x + a.x * b.w + a.y * b.z - a.z * b.y,
+            y: a.w * b.y - a.x * b.z + a.y * b.w + a.z * b.x,
+            z: a.w * b.z + a.x * b.y - a.y * b.x + a.z * b.w,
+        }
     }
 }
 
@@ -117,7 +120,7 @@ mod tests {
         let a = Quat::from_axis_angle(&Vec3::z(), 0.4);
         let b = Quat::from_axis_angle(&Vec3::x(), -1.1);
         let v = Vec3::new(0.2, -0.3, 0.9);
-        let lhs = a.mul(b).rotate(&v);
+        let lhs = (a * b).rotate(&v);
         let rhs = a.rotate(&b.rotate(&v));
         assert!((lhs - rhs).norm() < 1e-15);
         // A quarter turn about z takes e_x to e_y.

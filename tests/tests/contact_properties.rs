@@ -86,8 +86,12 @@ fn fixed_pairs(triaxial: bool) -> Vec<Pair> {
     for i in 0..24 {
         let shape = |n: &mut dyn FnMut() -> f64, r: f64| {
             if triaxial {
-                Ellipsoid::from_semi_axes(r * (1.0 + 0.5 * n()), r * (1.0 + 0.4 * n()), r * (1.0 + 0.3 * n()))
-                    .unwrap()
+                Ellipsoid::from_semi_axes(
+                    r * (1.0 + 0.5 * n()),
+                    r * (1.0 + 0.4 * n()),
+                    r * (1.0 + 0.3 * n()),
+                )
+                .unwrap()
             } else {
                 Ellipsoid::spheroid(r, (1.2 * n()).exp()).unwrap()
             }
@@ -110,7 +114,14 @@ fn sphere_limit_is_exact() {
     let sb = Ellipsoid::sphere(0.7).unwrap();
     let ra = Vec3::new(0.1, -0.2, 0.3);
     let rb = ra + Vec3::new(0.6, 0.5, -0.4);
-    let p = Pair { ra, qa: unit_quat([0.1, 0.7, -0.2, 0.4]), sa, rb, qb: unit_quat([0.9, 0.1, 0.3, -0.2]), sb };
+    let p = Pair {
+        ra,
+        qa: unit_quat([0.1, 0.7, -0.2, 0.4]),
+        sa,
+        rb,
+        qb: unit_quat([0.9, 0.1, 0.3, -0.2]),
+        sb,
+    };
     let c = p.eval();
     let d = 1.2;
     let r = rb - ra;
@@ -142,24 +153,36 @@ fn check_finite_differences(p: &Pair, what: &str) {
         plus.ra += e;
         minus.ra -= e;
         let fd = -(energy(&plus) - energy(&minus)) / (2.0 * h);
-        assert!((fd - c.f_a[k]).abs() < 1e-6 * scale_f, "{what}: f_A[{k}] {} vs -dV/dx {fd}", c.f_a[k]);
+        assert!(
+            (fd - c.f_a[k]).abs() < 1e-6 * scale_f,
+            "{what}: f_A[{k}] {} vs -dV/dx {fd}",
+            c.f_a[k]
+        );
         let (mut plus, mut minus) = (*p, *p);
         plus.rb += e;
         minus.rb -= e;
         let fd = -(energy(&plus) - energy(&minus)) / (2.0 * h);
         assert!((fd - c.f_b[k]).abs() < 1e-6 * scale_f, "{what}: f_B[{k}] {} vs {fd}", c.f_b[k]);
         let axis = Vec3::ith(k, 1.0);
-        let rot = |q: Quat, angle: f64| Quat::from_axis_angle(&axis, angle).mul(q);
+        let rot = |q: Quat, angle: f64| Quat::from_axis_angle(&axis, angle) * q;
         let (mut plus, mut minus) = (*p, *p);
         plus.qa = rot(p.qa, h);
         minus.qa = rot(p.qa, -h);
         let fd = -(energy(&plus) - energy(&minus)) / (2.0 * h);
-        assert!((fd - c.tau_a[k]).abs() < 1e-6 * scale_t, "{what}: tau_A[{k}] {} vs -dV/dtheta {fd}", c.tau_a[k]);
+        assert!(
+            (fd - c.tau_a[k]).abs() < 1e-6 * scale_t,
+            "{what}: tau_A[{k}] {} vs -dV/dtheta {fd}",
+            c.tau_a[k]
+        );
         let (mut plus, mut minus) = (*p, *p);
         plus.qb = rot(p.qb, h);
         minus.qb = rot(p.qb, -h);
         let fd = -(energy(&plus) - energy(&minus)) / (2.0 * h);
-        assert!((fd - c.tau_b[k]).abs() < 1e-6 * scale_t, "{what}: tau_B[{k}] {} vs {fd}", c.tau_b[k]);
+        assert!(
+            (fd - c.tau_b[k]).abs() < 1e-6 * scale_t,
+            "{what}: tau_B[{k}] {} vs {fd}",
+            c.tau_b[k]
+        );
     }
 }
 
@@ -195,7 +218,12 @@ fn swap_maps_lambda_to_one_minus_lambda() {
     for p in fixed_pairs(false).into_iter().chain(fixed_pairs(true)) {
         let (c, s) = (p.eval(), p.swapped().eval());
         assert!((c.mu - s.mu).abs() < 1e-14 * c.mu, "mu {} vs {}", c.mu, s.mu);
-        assert!((c.lambda - (1.0 - s.lambda)).abs() < 1e-12, "lambda {} vs 1 - {}", c.lambda, s.lambda);
+        assert!(
+            (c.lambda - (1.0 - s.lambda)).abs() < 1e-12,
+            "lambda {} vs 1 - {}",
+            c.lambda,
+            s.lambda
+        );
         assert!(rel(&c.f_a, &s.f_b) < 1e-10 && rel(&c.tau_a, &s.tau_b) < 1e-10);
         let rc = p.ra + c.lever_a;
         let rc_s = p.rb + s.lever_a;
@@ -210,13 +238,8 @@ fn invariant_under_global_rotation_and_translation() {
     let shift = Vec3::new(12.5, -7.25, 3.0);
     for p in fixed_pairs(false).into_iter().chain(fixed_pairs(true)) {
         let c = p.eval();
-        let t = Pair {
-            ra: m * p.ra + shift,
-            qa: g.mul(p.qa),
-            rb: m * p.rb + shift,
-            qb: g.mul(p.qb),
-            ..p
-        };
+        let t =
+            Pair { ra: m * p.ra + shift, qa: g * p.qa, rb: m * p.rb + shift, qb: g * p.qb, ..p };
         let ct = t.eval();
         assert!((c.mu - ct.mu).abs() < 1e-13 * c.mu);
         assert!((c.lambda - ct.lambda).abs() < 1e-11);
@@ -247,7 +270,8 @@ fn warm_start_gives_the_same_contact() {
 }
 
 fn spheroid_strategy() -> impl Strategy<Value = Ellipsoid> {
-    (prop_oneof![Just(0.5), Just(0.7)], -2.3026f64..2.3026)
+    // alpha log-uniform in [0.1, 10].
+    (prop_oneof![Just(0.5), Just(0.7)], -core::f64::consts::LN_10..core::f64::consts::LN_10)
         .prop_map(|(r, ln_alpha)| Ellipsoid::spheroid(r, ln_alpha.exp()).unwrap())
 }
 

@@ -14,7 +14,7 @@ fn check(case: &RefCase, c: &Contact, path: &str) -> Vec<String> {
     let e = &case.expected;
     let mut bad = Vec::new();
     let mut test = |what: &str, err: f64, tol: f64| {
-        if !(err <= tol) {
+        if err.is_nan() || err > tol {
             bad.push(format!("{} ({path}): {what} error {err:.3e} > tol {tol:.3e}", case.id));
         }
     };
@@ -100,11 +100,18 @@ fn rejection_is_exact() {
 fn kernel_is_at_float64_accuracy() {
     for case in public_cases() {
         let (a, b) = (&case.a, &case.b);
-        let c = contact(&a.r, a.q, &a.shape, &b.r, b.q, &b.shape, case.k_e, ContactOptions::default())
-            .unwrap();
+        let c =
+            contact(&a.r, a.q, &a.shape, &b.r, b.q, &b.shape, case.k_e, ContactOptions::default())
+                .unwrap();
         let e = &case.expected;
         assert!((c.mu - e.mu).abs() <= 1e-14 * e.mu, "{}: mu {} vs {}", case.id, c.mu, e.mu);
-        assert!((c.lambda - e.lambda).abs() <= 1e-14, "{}: lambda {} vs {}", case.id, c.lambda, e.lambda);
+        assert!(
+            (c.lambda - e.lambda).abs() <= 1e-14,
+            "{}: lambda {} vs {}",
+            case.id,
+            c.lambda,
+            e.lambda
+        );
         if e.overlap {
             let tol = 1e-14 / (1.0 - e.mu) + 1e-14;
             let err = (c.f_a - e.f_a).norm() / e.f_a.norm();

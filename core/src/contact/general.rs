@@ -46,7 +46,11 @@ pub fn solve(
         let h2 = 2.0 * dy.dot(&(ginv * dy));
         let l0 = l * (1.0 - l);
         let l1 = 1.0 - 2.0 * l;
-        Eval { g: l1 * h + l0 * h1, dg: -2.0 * h + 2.0 * l1 * h1 + l0 * h2, separated: l0 * h >= 1.0 }
+        Eval {
+            g: l1 * h + l0 * h1,
+            dg: -2.0 * h + 2.0 * l1 * h1 + l0 * h2,
+            separated: l0 * h >= 1.0,
+        }
     };
     let x0 = opts.guess.unwrap_or_else(|| {
         let rr = r.norm_squared().max(Real::MIN_POSITIVE);
