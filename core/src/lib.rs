@@ -26,10 +26,19 @@ extern crate std;
 compile_error!("spherojam-core needs feature `std` or feature `libm` for its math");
 
 pub mod contact;
+pub mod force;
+pub mod integrate;
+pub mod lees_edwards;
 pub mod math;
+pub mod neighbor;
+pub mod observe;
 pub mod orientation;
 pub mod rng;
+pub mod setup;
 pub mod shape;
+pub mod simulation;
+pub mod species;
+pub mod state;
 
 pub use contact::{Contact, ContactOptions};
 pub use math::{Mat3, Real, Vec3};

@@ -1,0 +1,386 @@
+//! Forces: the model parameters, the pair interaction (elastic PW contact plus contact
+//! dissipation, written once for every backend), reservoir drag, the object-safe
+//! [`ForceBackend`] trait and the serial reference backend.
+//!
+//! Sign conventions (ERRATA items 1-2): for a pair `(i, j)` with minimum-image separation
+//! `r_ij = r_i - r_j` and force `f_ij` on `i` from `j`, the pressure-tensor sums are
+//! `V P_ab = sum_{i<j} r_ij,a f_ij,b`, so `p = tr(P)/3 > 0` under compression.
+
+use crate::contact::{
+    Contact, ContactOptions, EllipsoidFrame, SpheroidFrame, contact_ellipsoids, contact_spheroids,
+};
+use crate::lees_edwards::LeesEdwards;
+use crate::math::{Mat3, Real, Vec3};
+use crate::neighbor::{NeighborList, PairEntry};
+use crate::species::SpeciesTable;
+use crate::state::State;
+use alloc::vec::Vec;
+
+/// How energy is dissipated.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Dissipation {
+    /// Contact dissipation with rotation (seed eqs. 1.27-1.28): `f = -k_d (v_i^C - v_j^C)` at
+    /// the contact point.
+    Contact,
+    /// Reservoir dissipation (seed eq. 1.22 with rotation, ERRATA): drag against the affine
+    /// flow integrated over each particle's volume.
+    Reservoir,
+}
+
+impl Dissipation {
+    /// Every variant.
+    pub fn all() -> [Dissipation; 2] {
+        [Dissipation::Contact, Dissipation::Reservoir]
+    }
+    /// Short name (`cd`, `rd`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Dissipation::Contact => "cd",
+            Dissipation::Reservoir => "rd",
+        }
+    }
+}
+
+impl core::str::FromStr for Dissipation {
+    type Err = &'static str;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "cd" | "contact" => Ok(Dissipation::Contact),
+            "rd" | "reservoir" => Ok(Dissipation::Reservoir),
+            _ => Err("dissipation must be `cd` or `rd`"),
+        }
+    }
+}
+
+/// Interaction parameters.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Model {
+    /// Elastic constant `k_e` (energy unit). Default 1; `> 0`.
+    pub k_e: Real,
+    /// Dissipation constant `k_d` (mass/time). Default 0.5; `>= 0`.
+    pub k_d: Real,
+    /// Dissipation model. Default CD.
+    pub dissipation: Dissipation,
+}
+
+impl Default for Model {
+    fn default() -> Self {
+        Model { k_e: 1.0, k_d: 0.5, dissipation: Dissipation::Contact }
+    }
+}
+
+/// The fixed parts of a simulation: species, box and model.
+#[derive(Clone, Debug, PartialEq)]
+pub struct System {
+    /// Species table.
+    pub species: SpeciesTable,
+    /// Lees-Edwards box (its strain changes as the run goes).
+    pub boxx: LeesEdwards,
+    /// Interaction parameters.
+    pub model: Model,
+}
+
+/// Per-particle output of a force evaluation.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ForceOutput {
+    /// Total force on each particle (elastic + dissipative).
+    pub force: Vec<Vec3>,
+    /// Total torque about each centre (world frame).
+    pub torque: Vec<Vec3>,
+    /// Number of contacts (`mu < 1`) of each particle.
+    pub contacts: Vec<u32>,
+}
+
+impl ForceOutput {
+    /// Zeroed buffers for `n` particles.
+    pub fn reset(&mut self, n: usize) {
+        self.force.clear();
+        self.force.resize(n, Vec3::zeros());
+        self.torque.clear();
+        self.torque.resize(n, Vec3::zeros());
+        self.contacts.clear();
+        self.contacts.resize(n, 0);
+    }
+}
+
+/// Totals of a force evaluation that a measurement needs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ForceTotals {
+    /// Total elastic energy `sum V_ij` (units of `k_e`).
+    pub energy: Real,
+    /// `sum_{i<j} r_ij f_ij^T` of the elastic forces (multiply by `1/V` for `P_el`).
+    pub virial_el: Mat3,
+    /// The same for the contact-dissipation forces (`P_dis`).
+    pub virial_dis: Mat3,
+    /// Number of overlapping pairs.
+    pub n_contacts: usize,
+    /// Largest overlap `1 - mu` (0 without contacts).
+    pub max_overlap: Real,
+}
+
+impl Default for ForceTotals {
+    fn default() -> Self {
+        ForceTotals {
+            energy: 0.0,
+            virial_el: Mat3::zeros(),
+            virial_dis: Mat3::zeros(),
+            n_contacts: 0,
+            max_overlap: 0.0,
+        }
+    }
+}
+
+impl ForceTotals {
+    /// Adds one pair's contribution (the fixed summation order is the caller's).
+    #[inline]
+    pub fn add(&mut self, p: &PairForce) {
+        self.energy += p.energy;
+        self.virial_el += p.virial_el;
+        self.virial_dis += p.virial_dis;
+        self.n_contacts += 1;
+        self.max_overlap = self.max_overlap.max(1.0 - p.mu);
+    }
+}
+
+/// What one overlapping pair contributes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PairForce {
+    /// Total force on `i` (on `j`: minus this).
+    pub f_i: Vec3,
+    /// Torque on `i` about its centre.
+    pub tau_i: Vec3,
+    /// Torque on `j` about its centre.
+    pub tau_j: Vec3,
+    /// Elastic energy.
+    pub energy: Real,
+    /// `r_ij f_ij^T`, elastic.
+    pub virial_el: Mat3,
+    /// `r_ij f_ij^T`, dissipative.
+    pub virial_dis: Mat3,
+    /// Rescaling factor.
+    pub mu: Real,
+}
+
+/// Per-particle world-frame shapes for one force evaluation; the contact kernel is chosen by
+/// the type, once per evaluation (static dispatch in the pair loop).
+pub trait Frames {
+    /// Fills the frames for `state`.
+    fn prepare(&mut self, table: &SpeciesTable, state: &State);
+    /// Contact of `i` and `j` with separation `r = r_j - r_i`.
+    fn contact(
+        &self,
+        i: usize,
+        j: usize,
+        r: &Vec3,
+        k_e: Real,
+        opts: ContactOptions,
+    ) -> Option<Contact>;
+}
+
+/// Spheroid frames (symmetry axis per particle): the fast path.
+#[derive(Clone, Debug, Default)]
+pub struct SpheroidFrames(pub Vec<SpheroidFrame>);
+
+impl Frames for SpheroidFrames {
+    fn prepare(&mut self, table: &SpeciesTable, state: &State) {
+        self.0.clear();
+        self.0.extend(
+            state
+                .quat
+                .iter()
+                .zip(&state.species)
+                .map(|(q, &s)| SpheroidFrame::new(&table.species[s as usize].shape, q.axis_x())),
+        );
+    }
+    #[inline]
+    fn contact(
+        &self,
+        i: usize,
+        j: usize,
+        r: &Vec3,
+        k_e: Real,
+        opts: ContactOptions,
+    ) -> Option<Contact> {
+        contact_spheroids(r, &self.0[i], &self.0[j], k_e, opts)
+    }
+}
+
+/// General ellipsoid frames (`B^-1` per particle).
+#[derive(Clone, Debug, Default)]
+pub struct EllipsoidFrames(pub Vec<EllipsoidFrame>);
+
+impl Frames for EllipsoidFrames {
+    fn prepare(&mut self, table: &SpeciesTable, state: &State) {
+        self.0.clear();
+        self.0.extend(
+            state.quat.iter().zip(&state.species).map(|(q, &s)| {
+                EllipsoidFrame::new(&table.species[s as usize].shape, &q.to_matrix())
+            }),
+        );
+    }
+    #[inline]
+    fn contact(
+        &self,
+        i: usize,
+        j: usize,
+        r: &Vec3,
+        k_e: Real,
+        opts: ContactOptions,
+    ) -> Option<Contact> {
+        contact_ellipsoids(r, &self.0[i], &self.0[j], k_e, opts)
+    }
+}
+
+/// The interaction of one listed pair: solves the contact once (warm-started from the entry),
+/// updates the entry's `lambda` and `mu`, and returns the forces if the pair overlaps.
+#[inline]
+pub fn pair_force<F: Frames>(
+    frames: &F,
+    sys: &System,
+    state: &State,
+    entry: &mut PairEntry,
+) -> Option<PairForce> {
+    let (i, j) = (entry.i as usize, entry.j as usize);
+    let (r, k) = sys.boxx.minimum_image(&(state.pos[j] - state.pos[i]));
+    let guess = if entry.lambda.is_nan() { None } else { Some(entry.lambda) };
+    let opts = ContactOptions { guess, reject_separated: true };
+    let Some(c) = frames.contact(i, j, &r, sys.model.k_e, opts) else {
+        entry.mu = Real::INFINITY;
+        return None;
+    };
+    entry.lambda = c.lambda;
+    entry.mu = c.mu;
+    if c.mu >= 1.0 {
+        return None;
+    }
+    let r_ij = -r;
+    let mut f_i = c.f_a;
+    let mut tau_i = c.tau_a;
+    let mut tau_j = c.tau_b;
+    let mut virial_dis = Mat3::zeros();
+    if sys.model.dissipation == Dissipation::Contact && sys.model.k_d != 0.0 {
+        let v_i = state.vel[i] + state.omega[i].cross(&c.lever_a);
+        let v_j = sys.boxx.image_velocity(&state.vel[j], k) + state.omega[j].cross(&c.lever_b);
+        let f_dis = (v_i - v_j) * (-sys.model.k_d);
+        f_i += f_dis;
+        tau_i += c.lever_a.cross(&f_dis);
+        tau_j -= c.lever_b.cross(&f_dis);
+        virial_dis = r_ij * f_dis.transpose();
+    }
+    Some(PairForce {
+        f_i,
+        tau_i,
+        tau_j,
+        energy: c.energy,
+        virial_el: r_ij * c.f_a.transpose(),
+        virial_dis,
+        mu: c.mu,
+    })
+}
+
+/// Reservoir drag on particle `i` (RD with rotation, ERRATA): with uniform drag density over
+/// the volume, force `-k_d (v - gamma_dot y e_x)` and torque
+/// `-k_d K omega + k_d gamma_dot (0, S_yz, -S_yy)`, where `K = I/m` and `S = (1/V) int rho rho^T`
+/// are world-frame shape tensors (for a sphere: zero torque at `omega = -gamma_dot/2 e_z`).
+#[inline]
+pub fn reservoir_drag(sys: &System, state: &State, i: usize) -> (Vec3, Vec3) {
+    let k_d = sys.model.k_d;
+    let g = sys.boxx.shear_rate;
+    let sp = &sys.species.species[state.species[i] as usize];
+    let rot = state.quat[i].to_matrix();
+    let f = (state.vel[i] - sys.boxx.flow_velocity(state.pos[i].y)) * (-k_d);
+    let s = rot * Mat3::from_diagonal(&sp.second_moment_body()) * rot.transpose();
+    let k = sp.gyration_world(&rot);
+    let tau = -(k * state.omega[i]) * k_d + Vec3::new(0.0, s[(1, 2)], -s[(1, 1)]) * (k_d * g);
+    (f, tau)
+}
+
+/// Computes all forces of a state. Called once per force evaluation (dynamic dispatch per
+/// step, never per pair). Object safe.
+pub trait ForceBackend: core::fmt::Debug {
+    /// Name, as listed by `spherojam backends`.
+    fn name(&self) -> &'static str;
+    /// Writes every particle's force, torque and contact count into `out` (resized to `N`),
+    /// updates the list's per-pair state, and returns the totals. Pair forces only (elastic and
+    /// CD); the per-particle reservoir drag of RD is added by the integrator. Summation order
+    /// is fixed: pairs in list order.
+    fn compute(
+        &mut self,
+        sys: &System,
+        state: &State,
+        list: &mut NeighborList,
+        out: &mut ForceOutput,
+    ) -> ForceTotals;
+}
+
+/// The serial reference backend: every other backend must reproduce it.
+#[derive(Clone, Debug, Default)]
+pub struct SerialBackend {
+    spheroids: SpheroidFrames,
+    ellipsoids: EllipsoidFrames,
+}
+
+impl SerialBackend {
+    /// A new serial backend.
+    pub fn new() -> Self {
+        Self::default()
+    }
+}
+
+/// The serial pair loop, shared by the serial backend and by tests.
+pub fn serial_pairs<F: Frames>(
+    frames: &F,
+    sys: &System,
+    state: &State,
+    pairs: &mut [PairEntry],
+    out: &mut ForceOutput,
+) -> ForceTotals {
+    let mut totals = ForceTotals::default();
+    for e in pairs.iter_mut() {
+        if let Some(p) = pair_force(frames, sys, state, e) {
+            let (i, j) = (e.i as usize, e.j as usize);
+            out.force[i] += p.f_i;
+            out.force[j] -= p.f_i;
+            out.torque[i] += p.tau_i;
+            out.torque[j] += p.tau_j;
+            out.contacts[i] += 1;
+            out.contacts[j] += 1;
+            totals.add(&p);
+        }
+    }
+    totals
+}
+
+/// Adds the reservoir drag of every particle (RD only), in particle order.
+pub fn add_reservoir_drag(sys: &System, state: &State, out: &mut ForceOutput) {
+    if sys.model.dissipation == Dissipation::Reservoir {
+        for i in 0..state.len() {
+            let (f, t) = reservoir_drag(sys, state, i);
+            out.force[i] += f;
+            out.torque[i] += t;
+        }
+    }
+}
+
+impl ForceBackend for SerialBackend {
+    fn name(&self) -> &'static str {
+        "serial"
+    }
+    fn compute(
+        &mut self,
+        sys: &System,
+        state: &State,
+        list: &mut NeighborList,
+        out: &mut ForceOutput,
+    ) -> ForceTotals {
+        out.reset(state.len());
+        let totals = if sys.species.all_spheroids() {
+            self.spheroids.prepare(&sys.species, state);
+            serial_pairs(&self.spheroids, sys, state, list.pairs_mut(), out)
+        } else {
+            self.ellipsoids.prepare(&sys.species, state);
+            serial_pairs(&self.ellipsoids, sys, state, list.pairs_mut(), out)
+        };
+        totals
+    }
+}

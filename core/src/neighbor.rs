@@ -1,0 +1,243 @@
+//! Verlet neighbour lists with a skin, built in `O(N)` from a cell grid, correct under
+//! Lees-Edwards shear.
+//!
+//! A pair `(i, j)`, `i < j`, is listed when its minimum-image distance is below
+//! `bound_i + bound_j + skin` (bounding radii). The list stays valid while no listed-out pair can
+//! have come within `bound_i + bound_j`: with `d_1 >= d_2` the two largest displacements since
+//! the build (minimum image of `r - r_build`) and `Delta = |strain - strain_build| L_y` the
+//! change of the image offset, it is rebuilt when `d_1 + d_2 + 3 Delta >= skin` (one `Delta`
+//! for the relative shift of the images of a pair across the y boundary, and up to one per
+//! particle for a minimum image of its displacement taken with the current offset after it
+//! crossed that boundary).
+//!
+//! Rows of cells that wrap across the y boundary are searched around the x-position shifted by
+//! the offset, so sheared images are found. Entries keep per-pair state: the last `lambda`
+//! (warm start of the contact solve, carried across rebuilds) and the last `mu`.
+
+use crate::lees_edwards::{BoxError, LeesEdwards};
+use crate::math::{Real, Vec3, floor};
+use crate::species::SpeciesTable;
+use crate::state::State;
+use alloc::vec::Vec;
+
+/// One listed pair and its state.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PairEntry {
+    /// First particle (`i < j`).
+    pub i: u32,
+    /// Second particle.
+    pub j: u32,
+    /// Last `lambda` of the contact solve (NaN before the first solve).
+    pub lambda: Real,
+    /// Last `mu` (infinite when the pair was rejected as separated).
+    pub mu: Real,
+}
+
+impl PairEntry {
+    /// Whether the pair overlapped at the last force evaluation.
+    pub fn in_contact(&self) -> bool {
+        self.mu < 1.0
+    }
+}
+
+/// A Verlet list over a cell grid.
+#[derive(Clone, Debug)]
+pub struct NeighborList {
+    /// Skin added to the sum of bounding radii, in length units. Default 0.3.
+    pub skin: Real,
+    pairs: Vec<PairEntry>,
+    ref_pos: Vec<Vec3>,
+    ref_strain: Real,
+    builds: u64,
+    // Scratch of the cell grid.
+    cell_start: Vec<u32>,
+    cell_items: Vec<u32>,
+    cell_of: Vec<u32>,
+    scratch: Vec<u32>,
+    old: Vec<PairEntry>,
+}
+
+/// Default skin (length units).
+pub const DEFAULT_SKIN: Real = 0.3;
+
+impl NeighborList {
+    /// An empty list (built on first use) with the given skin.
+    pub fn new(skin: Real) -> Self {
+        NeighborList {
+            skin,
+            pairs: Vec::new(),
+            ref_pos: Vec::new(),
+            ref_strain: 0.0,
+            builds: 0,
+            cell_start: Vec::new(),
+            cell_items: Vec::new(),
+            cell_of: Vec::new(),
+            scratch: Vec::new(),
+            old: Vec::new(),
+        }
+    }
+
+    /// The listed pairs, sorted by `(i, j)`.
+    pub fn pairs(&self) -> &[PairEntry] {
+        &self.pairs
+    }
+
+    /// Mutable access to the per-pair state.
+    pub fn pairs_mut(&mut self) -> &mut [PairEntry] {
+        &mut self.pairs
+    }
+
+    /// Number of builds so far.
+    pub fn builds(&self) -> u64 {
+        self.builds
+    }
+
+    /// Largest cutoff of any species pair.
+    pub fn max_cutoff(&self, table: &SpeciesTable) -> Real {
+        2.0 * table.max_bounding_radius() + self.skin
+    }
+
+    /// Checks that the box admits this list (unique minimum images within the cutoff).
+    pub fn check_box(&self, table: &SpeciesTable, boxx: &LeesEdwards) -> Result<(), BoxError> {
+        boxx.check_cutoff(self.max_cutoff(table), table.max_bounding_radius())
+    }
+
+    /// Whether the list must be rebuilt for `state` (see the module doc for the criterion).
+    pub fn needs_rebuild(&self, state: &State, boxx: &LeesEdwards) -> bool {
+        if self.ref_pos.len() != state.len() {
+            return true;
+        }
+        let (mut d1, mut d2) = (0.0, 0.0);
+        for (p, r) in state.pos.iter().zip(&self.ref_pos) {
+            let d = boxx.minimum_image(&(p - r)).0.norm_squared();
+            if d > d1 {
+                d2 = d1;
+                d1 = d;
+            } else if d > d2 {
+                d2 = d;
+            }
+        }
+        let delta = (boxx.strain() - self.ref_strain).abs() * boxx.lengths.y;
+        crate::math::sqrt(d1) + crate::math::sqrt(d2) + 3.0 * delta >= self.skin
+    }
+
+    /// Rebuilds if needed; returns whether it did.
+    pub fn update(&mut self, state: &State, table: &SpeciesTable, boxx: &LeesEdwards) -> bool {
+        if self.needs_rebuild(state, boxx) {
+            self.build(state, table, boxx);
+            true
+        } else {
+            false
+        }
+    }
+
+    /// Builds the list from scratch in `O(N)`, carrying the `lambda` of pairs already listed.
+    pub fn build(&mut self, state: &State, table: &SpeciesTable, boxx: &LeesEdwards) {
+        let n = state.len();
+        let l = boxx.lengths;
+        let rc_max = self.max_cutoff(table);
+        let bounds: Vec<Real> = table.species.iter().map(|s| s.shape.bounding_radius()).collect();
+        // Cells at least rc_max wide; fewer than 3 along an axis means one cell along it.
+        let mut dims: [usize; 3] = core::array::from_fn(|k| {
+            let m = floor(l[k] / rc_max) as usize;
+            if m >= 3 { m } else { 1 }
+        });
+        // With a single row along y the sheared images sit at any x: search all columns.
+        if dims[1] == 1 {
+            dims[0] = 1;
+        }
+        let width = Vec3::new(l.x / dims[0] as Real, l.y / dims[1] as Real, l.z / dims[2] as Real);
+        let cell_index = |c: [usize; 3]| (c[2] * dims[1] + c[1]) * dims[0] + c[0];
+        let coord = |x: Real, k: usize| -> usize {
+            let c = floor(x / width[k]) as isize;
+            c.rem_euclid(dims[k] as isize) as usize
+        };
+        let n_cells = dims[0] * dims[1] * dims[2];
+        // Counting sort of particles into cells (stable: increasing index within a cell).
+        self.cell_of.clear();
+        self.cell_start.clear();
+        self.cell_start.resize(n_cells + 1, 0);
+        for p in &state.pos {
+            let c = cell_index([coord(p.x, 0), coord(p.y, 1), coord(p.z, 2)]) as u32;
+            self.cell_of.push(c);
+            self.cell_start[c as usize + 1] += 1;
+        }
+        for c in 0..n_cells {
+            self.cell_start[c + 1] += self.cell_start[c];
+        }
+        self.cell_items.clear();
+        self.cell_items.resize(n, 0);
+        let mut fill = self.cell_start.clone();
+        for (i, &c) in self.cell_of.iter().enumerate() {
+            self.cell_items[fill[c as usize] as usize] = i as u32;
+            fill[c as usize] += 1;
+        }
+        core::mem::swap(&mut self.old, &mut self.pairs);
+        self.pairs.clear();
+        let span = |k: usize| -> &[isize] { if dims[k] >= 3 { &[-1, 0, 1] } else { &[0] } };
+        let offset = boxx.offset();
+        for i in 0..n {
+            let p = state.pos[i];
+            let bi = bounds[state.species[i] as usize];
+            let (cy, cz) = (coord(p.y, 1) as isize, coord(p.z, 2) as isize);
+            self.scratch.clear();
+            for &dy in span(1) {
+                let row = cy + dy;
+                // A row across the top (bottom) boundary holds images shifted by +offset
+                // (-offset): search around x - offset (x + offset).
+                let xs = if row >= dims[1] as isize {
+                    p.x - offset
+                } else if row < 0 {
+                    p.x + offset
+                } else {
+                    p.x
+                };
+                let cx = floor(xs / width.x) as isize;
+                let row = row.rem_euclid(dims[1] as isize) as usize;
+                for &dz in span(2) {
+                    let layer = (cz + dz).rem_euclid(dims[2] as isize) as usize;
+                    for &dx in span(0) {
+                        let col = if dims[0] == 1 {
+                            0
+                        } else {
+                            (cx + dx).rem_euclid(dims[0] as isize) as usize
+                        };
+                        let c = cell_index([col, row, layer]);
+                        let items = &self.cell_items
+                            [self.cell_start[c] as usize..self.cell_start[c + 1] as usize];
+                        self.scratch.extend(items.iter().copied().filter(|&j| j as usize > i));
+                    }
+                }
+            }
+            self.scratch.sort_unstable();
+            self.scratch.dedup();
+            for &j in &self.scratch {
+                let (d, _) = boxx.minimum_image(&(state.pos[j as usize] - p));
+                let rc = bi + bounds[state.species[j as usize] as usize] + self.skin;
+                if d.norm_squared() < rc * rc {
+                    self.pairs.push(PairEntry {
+                        i: i as u32,
+                        j,
+                        lambda: Real::NAN,
+                        mu: Real::INFINITY,
+                    });
+                }
+            }
+        }
+        // Carry per-pair state over from the previous list (both sorted by (i, j)).
+        let mut k = 0;
+        for e in self.pairs.iter_mut() {
+            while k < self.old.len() && (self.old[k].i, self.old[k].j) < (e.i, e.j) {
+                k += 1;
+            }
+            if k < self.old.len() && (self.old[k].i, self.old[k].j) == (e.i, e.j) {
+                e.lambda = self.old[k].lambda;
+                e.mu = self.old[k].mu;
+            }
+        }
+        self.ref_pos.clear();
+        self.ref_pos.extend_from_slice(&state.pos);
+        self.ref_strain = boxx.strain();
+        self.builds += 1;
+    }
+}

@@ -1,0 +1,356 @@
+//! The [`Simulation`]: state, system, neighbour list and backend, stepped by Heun's method.
+//! It knows nothing about files; an observer receives a [`Sample`] every `k` steps.
+
+use crate::force::{
+    Dissipation, ForceBackend, ForceOutput, ForceTotals, System, add_reservoir_drag,
+};
+use crate::integrate::{
+    Dynamics, accelerations, advance_quat, overdamped_velocities, trapezoid_quat,
+};
+use crate::lees_edwards::BoxError;
+use crate::math::{Real, Vec3};
+use crate::neighbor::NeighborList;
+use crate::observe::{Sample, measure};
+use crate::state::State;
+use alloc::boxed::Box;
+use alloc::vec::Vec;
+
+/// Why a simulation cannot be built or continued.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+pub enum SimError {
+    /// Box too small for the list cutoff.
+    #[error(transparent)]
+    Box(#[from] BoxError),
+    /// A parameter is out of range.
+    #[error("{what} must be {range}, got {value}")]
+    OutOfRange {
+        /// Which.
+        what: &'static str,
+        /// Allowed range.
+        range: &'static str,
+        /// Value.
+        value: Real,
+    },
+    /// Overdamped dynamics needs reservoir dissipation.
+    #[error("overdamped dynamics needs reservoir dissipation (rd); use --dynamics inertial for cd")]
+    OverdampedNeedsRd,
+    /// The state blew up.
+    #[error(
+        "non-finite {what} of particle {particle} at step {step}: the time step is too large for k_e, k_d and the masses"
+    )]
+    NonFinite {
+        /// What went non-finite.
+        what: &'static str,
+        /// Which particle.
+        particle: usize,
+        /// At which step.
+        step: u64,
+    },
+}
+
+/// One force evaluation: list upkeep, the backend's pair forces, and the reservoir drag for
+/// inertial RD (overdamped RD balances the elastic forces against the drag instead).
+fn evaluate(
+    backend: &mut dyn ForceBackend,
+    sys: &System,
+    state: &State,
+    list: &mut NeighborList,
+    out: &mut ForceOutput,
+    dynamics: Dynamics,
+) -> ForceTotals {
+    list.update(state, &sys.species, &sys.boxx);
+    let totals = backend.compute(sys, state, list, out);
+    if dynamics == Dynamics::Inertial {
+        add_reservoir_drag(sys, state, out);
+    }
+    totals
+}
+
+/// A running simulation.
+#[derive(Debug)]
+pub struct Simulation {
+    /// Species, box and model.
+    pub sys: System,
+    /// Current state.
+    pub state: State,
+    /// Neighbour list.
+    pub list: NeighborList,
+    /// Time step.
+    pub dt: Real,
+    /// Equations of motion.
+    pub dynamics: Dynamics,
+    backend: Box<dyn ForceBackend>,
+    /// Forces of the current state (valid when `forces_valid`).
+    forces: ForceOutput,
+    totals: ForceTotals,
+    forces_valid: bool,
+    pred: State,
+    pred_forces: ForceOutput,
+    wraps: Vec<i32>,
+    /// Steps taken.
+    pub step: u64,
+    /// Simulation time.
+    pub time: Real,
+    strain_base: Real,
+    step_base: u64,
+}
+
+impl Simulation {
+    /// Assembles a simulation; checks the box against the list cutoff and the parameters.
+    pub fn new(
+        sys: System,
+        state: State,
+        list: NeighborList,
+        backend: Box<dyn ForceBackend>,
+        dt: Real,
+        dynamics: Dynamics,
+    ) -> Result<Self, SimError> {
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(SimError::OutOfRange { what: "dt", range: "> 0", value: dt });
+        }
+        if !(sys.model.k_e.is_finite() && sys.model.k_e > 0.0) {
+            return Err(SimError::OutOfRange { what: "k_e", range: "> 0", value: sys.model.k_e });
+        }
+        if !(sys.model.k_d.is_finite() && sys.model.k_d >= 0.0) {
+            return Err(SimError::OutOfRange { what: "k_d", range: ">= 0", value: sys.model.k_d });
+        }
+        if !dynamics.supports(sys.model.dissipation) {
+            return Err(SimError::OverdampedNeedsRd);
+        }
+        if dynamics == Dynamics::Overdamped && sys.model.k_d <= 0.0 {
+            return Err(SimError::OutOfRange {
+                what: "k_d",
+                range: "> 0 for overdamped dynamics",
+                value: sys.model.k_d,
+            });
+        }
+        list.check_box(&sys.species, &sys.boxx)?;
+        let strain = sys.boxx.strain();
+        let pred = state.clone();
+        Ok(Simulation {
+            sys,
+            state,
+            list,
+            dt,
+            dynamics,
+            backend,
+            forces: ForceOutput::default(),
+            totals: ForceTotals::default(),
+            forces_valid: false,
+            pred,
+            pred_forces: ForceOutput::default(),
+            wraps: Vec::new(),
+            step: 0,
+            time: 0.0,
+            strain_base: strain,
+            step_base: 0,
+        })
+    }
+
+    /// The backend's name.
+    pub fn backend_name(&self) -> &'static str {
+        self.backend.name()
+    }
+
+    /// Replaces the backend (takes effect at the next force evaluation).
+    pub fn set_backend(&mut self, backend: Box<dyn ForceBackend>) {
+        self.backend = backend;
+        self.forces_valid = false;
+    }
+
+    /// Changes the shear rate from now on (0 stops the drive); strain accumulates from here.
+    pub fn set_shear_rate(&mut self, rate: Real) {
+        self.strain_base = self.sys.boxx.strain();
+        self.step_base = self.step;
+        self.sys.boxx.shear_rate = rate;
+        self.forces_valid = false;
+    }
+
+    fn strain_at(&self, step: u64) -> Real {
+        self.strain_base + (step - self.step_base) as Real * self.sys.boxx.shear_rate * self.dt
+    }
+
+    /// Forces and totals of the current state (evaluated if needed).
+    pub fn forces(&mut self) -> (&ForceOutput, &ForceTotals) {
+        self.ensure_forces();
+        (&self.forces, &self.totals)
+    }
+
+    fn ensure_forces(&mut self) {
+        if !self.forces_valid {
+            self.totals = evaluate(
+                &mut *self.backend,
+                &self.sys,
+                &self.state,
+                &mut self.list,
+                &mut self.forces,
+                self.dynamics,
+            );
+            self.forces_valid = true;
+        }
+    }
+
+    /// Observables of the current state.
+    pub fn sample(&mut self) -> Sample {
+        self.ensure_forces();
+        measure(
+            &self.sys,
+            &self.state,
+            &self.forces,
+            &self.totals,
+            &self.list,
+            self.time,
+            self.dynamics,
+        )
+    }
+
+    /// One Heun step.
+    pub fn step(&mut self) -> Result<(), SimError> {
+        self.ensure_forces();
+        let n = self.state.len();
+        let dt = self.dt;
+        let lift = self.sys.boxx.shear_rate * self.sys.boxx.lengths.y;
+        let overdamped = self.dynamics == Dynamics::Overdamped;
+        if overdamped {
+            self.overdamped_velocities_of_current();
+        }
+        // Predictor at t + dt.
+        self.sys.boxx.set_strain(self.strain_at(self.step + 1));
+        self.wraps.clear();
+        self.pred.clone_from(&self.state);
+        for i in 0..n {
+            let s = &self.state;
+            let sp = &self.sys.species.species[s.species[i] as usize];
+            let p = &mut self.pred;
+            p.pos[i] = s.pos[i] + s.vel[i] * dt;
+            p.quat[i] = advance_quat(s.quat[i], &s.omega[i], dt);
+            if !overdamped {
+                let (a, al) = accelerations(
+                    sp,
+                    s.quat[i],
+                    &s.omega[i],
+                    &self.forces.force[i],
+                    &self.forces.torque[i],
+                );
+                p.vel[i] = s.vel[i] + a * dt;
+                p.omega[i] = s.omega[i] + al * dt;
+            }
+            let k = self.sys.boxx.wrap(&mut p.pos[i], &mut p.vel[i]);
+            self.wraps.push(k);
+        }
+        evaluate(
+            &mut *self.backend,
+            &self.sys,
+            &self.pred,
+            &mut self.list,
+            &mut self.pred_forces,
+            self.dynamics,
+        );
+        // Corrector.
+        for i in 0..n {
+            let sp = &self.sys.species.species[self.state.species[i] as usize];
+            let unwrap = Vec3::new(self.wraps[i] as Real * lift, 0.0, 0.0);
+            let (v1, w1) = if overdamped {
+                let p = &self.pred;
+                let (v, w) = overdamped_velocities(
+                    sp,
+                    p.quat[i],
+                    p.pos[i].y,
+                    self.sys.boxx.shear_rate,
+                    self.sys.model.k_d,
+                    &self.pred_forces.force[i],
+                    &self.pred_forces.torque[i],
+                );
+                (v + unwrap, w)
+            } else {
+                (self.pred.vel[i] + unwrap, self.pred.omega[i])
+            };
+            let s = &mut self.state;
+            let new_pos = s.pos[i] + (s.vel[i] + v1) * (0.5 * dt);
+            let new_quat = trapezoid_quat(s.quat[i], &s.omega[i], self.pred.quat[i], &w1, dt);
+            if overdamped {
+                s.vel[i] = v1;
+                s.omega[i] = w1;
+            } else {
+                let (a0, al0) = accelerations(
+                    sp,
+                    s.quat[i],
+                    &s.omega[i],
+                    &self.forces.force[i],
+                    &self.forces.torque[i],
+                );
+                let p = &self.pred;
+                let (a1, al1) = accelerations(
+                    sp,
+                    p.quat[i],
+                    &p.omega[i],
+                    &self.pred_forces.force[i],
+                    &self.pred_forces.torque[i],
+                );
+                s.vel[i] += (a0 + a1) * (0.5 * dt);
+                s.omega[i] += (al0 + al1) * (0.5 * dt);
+            }
+            s.pos[i] = new_pos;
+            s.quat[i] = new_quat;
+            let (pos, vel) = (&mut s.pos[i], &mut s.vel[i]);
+            let _ = self.sys.boxx.wrap(pos, vel);
+            if !(s.pos[i].iter().all(|x| x.is_finite())
+                && s.vel[i].iter().all(|x| x.is_finite())
+                && s.omega[i].iter().all(|x| x.is_finite()))
+            {
+                return Err(SimError::NonFinite {
+                    what: "position or velocity",
+                    particle: i,
+                    step: self.step + 1,
+                });
+            }
+        }
+        self.step += 1;
+        self.time += dt;
+        self.forces_valid = false;
+        Ok(())
+    }
+
+    /// In overdamped dynamics the stored velocities are those of force balance at the current
+    /// state; refresh them from the current forces.
+    fn overdamped_velocities_of_current(&mut self) {
+        let s = &mut self.state;
+        for i in 0..s.len() {
+            let sp = &self.sys.species.species[s.species[i] as usize];
+            let (v, w) = overdamped_velocities(
+                sp,
+                s.quat[i],
+                s.pos[i].y,
+                self.sys.boxx.shear_rate,
+                self.sys.model.k_d,
+                &self.forces.force[i],
+                &self.forces.torque[i],
+            );
+            s.vel[i] = v;
+            s.omega[i] = w;
+        }
+    }
+
+    /// Runs `steps` steps, calling `observer` with a sample before every step whose index is a
+    /// multiple of `every` (and never when `every == 0`).
+    pub fn run(
+        &mut self,
+        steps: u64,
+        every: u64,
+        mut observer: impl FnMut(&Sample),
+    ) -> Result<(), SimError> {
+        for _ in 0..steps {
+            if every > 0 && self.step % every == 0 {
+                let s = self.sample();
+                observer(&s);
+            }
+            self.step()?;
+        }
+        Ok(())
+    }
+
+    /// Whether the dissipation is reservoir (for observers).
+    pub fn is_rd(&self) -> bool {
+        self.sys.model.dissipation == Dissipation::Reservoir
+    }
+}
