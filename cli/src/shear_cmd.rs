@@ -27,7 +27,7 @@ pub struct ShearArgs {
     #[arg(long = "shear-rate", default_value_t = 1e-4)]
     shear_rate: f64,
     /// Total strain to shear to.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 0.2)]
     strain: f64,
     /// Time step (t0).
     #[arg(long, default_value_t = DEFAULT_DT)]
@@ -56,6 +56,9 @@ pub struct ShearArgs {
     /// Overwrite an existing output file.
     #[arg(long)]
     force: bool,
+    /// No progress lines on standard error.
+    #[arg(long)]
+    quiet: bool,
 }
 
 fn bad(what: &str, range: &str, value: impl std::fmt::Display) -> CliError {

@@ -374,13 +374,12 @@ impl ForceBackend for SerialBackend {
         out: &mut ForceOutput,
     ) -> ForceTotals {
         out.reset(state.len());
-        let totals = if sys.species.all_spheroids() {
+        if sys.species.all_spheroids() {
             self.spheroids.prepare(&sys.species, state);
             serial_pairs(&self.spheroids, sys, state, list.pairs_mut(), out)
         } else {
             self.ellipsoids.prepare(&sys.species, state);
             serial_pairs(&self.ellipsoids, sys, state, list.pairs_mut(), out)
-        };
-        totals
+        }
     }
 }
