@@ -116,6 +116,8 @@ pub struct ForceTotals {
     pub n_contacts: usize,
     /// Largest overlap `1 - mu` (0 without contacts).
     pub max_overlap: Real,
+    /// The pair `(i, j)` with the largest overlap (`(0, 0)` without contacts).
+    pub deepest_pair: (u32, u32),
 }
 
 impl Default for ForceTotals {
@@ -126,6 +128,7 @@ impl Default for ForceTotals {
             virial_dis: Mat3::zeros(),
             n_contacts: 0,
             max_overlap: 0.0,
+            deepest_pair: (0, 0),
         }
     }
 }
@@ -133,12 +136,15 @@ impl Default for ForceTotals {
 impl ForceTotals {
     /// Adds one pair's contribution (the fixed summation order is the caller's).
     #[inline]
-    pub fn add(&mut self, p: &PairForce) {
+    pub fn add(&mut self, p: &PairForce, i: u32, j: u32) {
         self.energy += p.energy;
         self.virial_el += p.virial_el;
         self.virial_dis += p.virial_dis;
         self.n_contacts += 1;
-        self.max_overlap = self.max_overlap.max(1.0 - p.mu);
+        if 1.0 - p.mu > self.max_overlap {
+            self.max_overlap = 1.0 - p.mu;
+            self.deepest_pair = (i, j);
+        }
     }
 }
 
@@ -345,7 +351,7 @@ pub fn serial_pairs<F: Frames>(
             out.torque[j] += p.tau_j;
             out.contacts[i] += 1;
             out.contacts[j] += 1;
-            totals.add(&p);
+            totals.add(&p, e.i, e.j);
         }
     }
     totals

@@ -60,6 +60,43 @@ impl core::str::FromStr for Dynamics {
 /// stable and accurate by the engine tests.
 pub const DEFAULT_DT: Real = 0.05;
 
+/// A conservative upper bound for a stable time step of Heun's method, for a particle held by
+/// up to 12 contacts of the stiffest pair (`k = k_e / (2 b_min)^2`, `b_min` the smallest
+/// semi-axis): oscillation frequencies times `dt` at most 1 (translation `sqrt(2 z k / m)`,
+/// rotation about body axis `k` `sqrt(z k rho_k^2 / I_k)` with `rho_k` the largest distance of
+/// the surface from that axis) and damping rates times `dt` at most 2 (`z k_d / m`, and for
+/// CD `z k_d rho_k^2 / I_k`); for overdamped RD the relaxation rate `z k / k_d` times `dt` at
+/// most 2.
+pub fn max_stable_dt(
+    table: &crate::species::SpeciesTable,
+    model: &crate::force::Model,
+    dynamics: Dynamics,
+) -> Real {
+    let z = 12.0;
+    let b_min =
+        table.species.iter().map(|s| s.shape.inner_radius()).fold(Real::INFINITY, Real::min);
+    let k = model.k_e / (4.0 * b_min * b_min);
+    // `rate` is 1/dt_max: the largest of frequency and half the damping rate.
+    let mut rate: Real = 0.0;
+    if dynamics == Dynamics::Overdamped {
+        return 2.0 * model.k_d / (z * k);
+    }
+    for s in &table.species {
+        let ax = [s.shape.a, s.shape.b, s.shape.c];
+        rate = rate.max(crate::math::sqrt(2.0 * z * k / s.mass));
+        rate = rate.max(0.5 * z * model.k_d / s.mass);
+        for axis in 0..3 {
+            let rho = ax[(axis + 1) % 3].max(ax[(axis + 2) % 3]);
+            let lever = rho * rho / s.inertia[axis];
+            rate = rate.max(crate::math::sqrt(z * k * lever));
+            if model.dissipation == Dissipation::Contact {
+                rate = rate.max(0.5 * z * model.k_d * lever);
+            }
+        }
+    }
+    1.0 / rate
+}
+
 /// Linear and angular acceleration of an inertial particle.
 #[inline]
 pub fn accelerations(
@@ -108,4 +145,32 @@ pub fn trapezoid_quat(q: Quat, omega: &Vec3, q_pred: Quat, omega_pred: &Vec3, h:
     let d0 = q.derivative(omega);
     let d1 = q_pred.derivative(omega_pred);
     q.add_scaled(d0, 0.5 * h).add_scaled(d1, 0.5 * h).normalized()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::force::Model;
+    use crate::setup::Mixture;
+
+    /// The default time step passes the bound (the dynamics tests show it is stable), and the
+    /// bound scales as it must with the stiffness.
+    #[test]
+    fn default_dt_is_within_the_stability_bound() {
+        for alpha in [0.5, 0.8, 1.0, 1.3, 2.0] {
+            let (table, _, _) = Mixture::new(1024, 0.65, alpha).build(0.0).unwrap();
+            let m = Model::default();
+            let dt = max_stable_dt(&table, &m, Dynamics::Inertial);
+            assert!(DEFAULT_DT <= dt, "alpha {alpha}: default dt {DEFAULT_DT} above bound {dt}");
+            let stiff = Model { k_e: 100.0, ..m };
+            assert!(max_stable_dt(&table, &stiff, Dynamics::Inertial) < 0.2 * dt);
+            let rd = Model { dissipation: Dissipation::Reservoir, ..m };
+            let od = max_stable_dt(&table, &rd, Dynamics::Overdamped);
+            // Overdamped RD is stiffer for strongly aspherical shapes (dt 0.05 is stable from
+            // alpha 0.8 to 1.3 in the dynamics tests).
+            if (0.8..=1.3).contains(&alpha) {
+                assert!(DEFAULT_DT <= od, "alpha {alpha}: overdamped bound {od}");
+            }
+        }
+    }
 }

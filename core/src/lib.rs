@@ -25,6 +25,7 @@ extern crate std;
 #[cfg(not(any(feature = "std", feature = "libm")))]
 compile_error!("spherojam-core needs feature `std` or feature `libm` for its math");
 
+pub mod analysis;
 pub mod contact;
 pub mod force;
 pub mod integrate;

@@ -57,6 +57,18 @@ pub struct NeighborList {
     old: Vec<PairEntry>,
 }
 
+/// The persistent part of a list (what a checkpoint must keep for a bit-identical restart:
+/// the warm-start `lambda` of each pair changes the last bits of the contact solve).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ListState {
+    /// Listed pairs with their state.
+    pub pairs: Vec<PairEntry>,
+    /// Positions at the last build.
+    pub ref_pos: Vec<Vec3>,
+    /// Strain at the last build.
+    pub ref_strain: Real,
+}
+
 /// Default skin (length units).
 pub const DEFAULT_SKIN: Real = 0.3;
 
@@ -85,6 +97,22 @@ impl NeighborList {
     /// Mutable access to the per-pair state.
     pub fn pairs_mut(&mut self) -> &mut [PairEntry] {
         &mut self.pairs
+    }
+
+    /// The persistent part of the list.
+    pub fn export(&self) -> ListState {
+        ListState {
+            pairs: self.pairs.clone(),
+            ref_pos: self.ref_pos.clone(),
+            ref_strain: self.ref_strain,
+        }
+    }
+
+    /// Restores the persistent part exported by [`NeighborList::export`].
+    pub fn import(&mut self, s: ListState) {
+        self.pairs = s.pairs;
+        self.ref_pos = s.ref_pos;
+        self.ref_strain = s.ref_strain;
     }
 
     /// Number of builds so far.

@@ -9,7 +9,7 @@ use crate::integrate::{
 };
 use crate::lees_edwards::BoxError;
 use crate::math::{Real, Vec3};
-use crate::neighbor::NeighborList;
+use crate::neighbor::{ListState, NeighborList};
 use crate::observe::{Sample, measure};
 use crate::state::State;
 use alloc::boxed::Box;
@@ -34,6 +34,21 @@ pub enum SimError {
     /// Overdamped dynamics needs reservoir dissipation.
     #[error("overdamped dynamics needs reservoir dissipation (rd); use --dynamics inertial for cd")]
     OverdampedNeedsRd,
+    /// Two particles overlap so deeply that the contact model is meaningless (their centres
+    /// nearly coincide).
+    #[error(
+        "overlap too deep at step {step}: particles {i} and {j} have mu = {mu:.3e} < {MIN_MU:e}; lower dt or the shear rate"
+    )]
+    DeepOverlap {
+        /// Step.
+        step: u64,
+        /// First particle.
+        i: u32,
+        /// Second particle.
+        j: u32,
+        /// Their rescaling factor.
+        mu: Real,
+    },
     /// The state blew up.
     #[error(
         "non-finite {what} of particle {particle} at step {step}: the time step is too large for k_e, k_d and the masses"
@@ -46,6 +61,38 @@ pub enum SimError {
         /// At which step.
         step: u64,
     },
+}
+
+/// Smallest `mu` the run accepts: below it the centres nearly coincide and the forces lose
+/// meaning (the kernel itself is exact down to any `mu > 0`).
+pub const MIN_MU: Real = 1e-3;
+
+fn check_overlap(t: &ForceTotals, step: u64) -> Result<(), SimError> {
+    if t.max_overlap > 1.0 - MIN_MU {
+        let (i, j) = t.deepest_pair;
+        return Err(SimError::DeepOverlap { step, i, j, mu: 1.0 - t.max_overlap });
+    }
+    Ok(())
+}
+
+/// Everything that determines the future of a run besides its configuration: restoring it
+/// continues the run bit for bit.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Snapshot {
+    /// Particle state.
+    pub state: State,
+    /// Neighbour-list state (pairs with warm starts, reference positions).
+    pub list: ListState,
+    /// Steps taken.
+    pub step: u64,
+    /// Time.
+    pub time: Real,
+    /// Shear rate in force.
+    pub shear_rate: Real,
+    /// Strain at `step_base`.
+    pub strain_base: Real,
+    /// Step at which the shear rate was last set.
+    pub step_base: u64,
 }
 
 /// One force evaluation: list upkeep, the backend's pair forces, and the reservoir drag for
@@ -147,6 +194,34 @@ impl Simulation {
         })
     }
 
+    /// The state needed to continue this run exactly.
+    pub fn snapshot(&self) -> Snapshot {
+        Snapshot {
+            state: self.state.clone(),
+            list: self.list.export(),
+            step: self.step,
+            time: self.time,
+            shear_rate: self.sys.boxx.shear_rate,
+            strain_base: self.strain_base,
+            step_base: self.step_base,
+        }
+    }
+
+    /// Continues from a [`Snapshot`] of a run with the same configuration.
+    pub fn restore(&mut self, s: Snapshot) {
+        self.state = s.state;
+        self.pred = self.state.clone();
+        self.list.import(s.list);
+        self.step = s.step;
+        self.time = s.time;
+        self.sys.boxx.shear_rate = s.shear_rate;
+        self.strain_base = s.strain_base;
+        self.step_base = s.step_base;
+        let strain = self.strain_at(self.step);
+        self.sys.boxx.set_strain(strain);
+        self.forces_valid = false;
+    }
+
     /// The backend's name.
     pub fn backend_name(&self) -> &'static str {
         self.backend.name()
@@ -207,6 +282,7 @@ impl Simulation {
     /// One Heun step.
     pub fn step(&mut self) -> Result<(), SimError> {
         self.ensure_forces();
+        check_overlap(&self.totals, self.step)?;
         let n = self.state.len();
         let dt = self.dt;
         let lift = self.sys.boxx.shear_rate * self.sys.boxx.lengths.y;
