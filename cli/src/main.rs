@@ -1,9 +1,7 @@
 //! `spherojam`: the command-line front end. All physics comes from `spherojam-core`; this crate
 //! only parses arguments, reads and writes files and reports errors.
 
-mod contact_cmd;
-mod error;
-mod shear_cmd;
+use spherojam_cli::{config, contact_cmd, error, run};
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -21,16 +19,55 @@ enum Command {
     /// Evaluate the contact kernel on a case file (format of shared/ref/README.md) and write
     /// `{"suite", "cases": [{"id", "computed": {...}}]}` for the reference checker.
     Contact(contact_cmd::ContactArgs),
-    /// Steady shear of a bidisperse spheroid mixture from the built-in defaults (N = 1024,
-    /// alpha = 1.3, phi = 0.65, CD, gamma_dot = 1e-4); writes a CSV time series.
-    Shear(shear_cmd::ShearArgs),
+    /// Steady shear. With no arguments: N = 1024, alpha = 1.3, phi = 0.65, CD,
+    /// gamma_dot = 1e-4, to strain 0.2, results in ./spherojam-run.
+    Shear(config::RunArgs),
+    /// Shear to a strain, then stop the drive and follow the decay of the pressure.
+    Relax(config::RunArgs),
+    /// Configuration files.
+    Config(ConfigArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct ConfigArgs {
+    /// Print a fully commented default configuration.
+    #[arg(long = "print-default")]
+    print_default: bool,
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            use clap::error::ErrorKind;
+            if matches!(
+                e.kind(),
+                ErrorKind::DisplayHelp
+                    | ErrorKind::DisplayVersion
+                    | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand
+            ) {
+                e.exit();
+            }
+            // One line: clap's first line, without its usage block.
+            let text = e.to_string();
+            let first =
+                text.lines().next().unwrap_or("invalid arguments").trim_start_matches("error: ");
+            eprintln!("spherojam: error: {first} (see spherojam --help)");
+            return ExitCode::from(2);
+        }
+    };
     let result = match cli.command {
         Command::Contact(args) => contact_cmd::run(&args),
-        Command::Shear(args) => shear_cmd::run(&args),
+        Command::Shear(args) => run::run(config::Protocol::Shear, &args),
+        Command::Relax(args) => run::run(config::Protocol::Relax, &args),
+        Command::Config(args) => {
+            if args.print_default {
+                print!("{}", config::default_toml());
+                Ok(())
+            } else {
+                Err(error::CliError::Input("spherojam config: use --print-default".into()))
+            }
+        }
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

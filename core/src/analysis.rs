@@ -43,7 +43,8 @@ pub fn block_average(data: &[Real]) -> BlockEstimate {
         .iter()
         .find(|&&(b, _, s)| {
             let r = if s1 > 0.0 { s / s1 } else { 1.0 };
-            (b as Real).powi(3) > 2.0 * n as Real * r.powi(4)
+            let (bf, r2) = (b as Real, r * r);
+            bf * bf * bf > 2.0 * n as Real * r2 * r2
         })
         .copied()
         .unwrap_or(*levels.last().unwrap_or(&(1, n, Real::NAN)));
@@ -76,7 +77,7 @@ pub fn line_fit(x: &[Real], y: &[Real]) -> Option<LineFit> {
     let mx = x[..n].iter().sum::<Real>() / nf;
     let my = y[..n].iter().sum::<Real>() / nf;
     let sxx: Real = x[..n].iter().map(|a| (a - mx) * (a - mx)).sum();
-    if !(sxx > 0.0) {
+    if sxx.is_nan() || sxx <= 0.0 {
         return None;
     }
     let sxy: Real = x[..n].iter().zip(&y[..n]).map(|(a, b)| (a - mx) * (b - my)).sum();

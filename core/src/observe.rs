@@ -86,7 +86,7 @@ impl Sample {
 
     /// Column names and units of [`Sample::values`] (units in the default system: lengths in
     /// small diameters, energies in `k_e`, time in `sqrt(m d^2 / k_e)`).
-    pub const COLUMNS: [(&'static str, &'static str); 26] = [
+    pub const COLUMNS: [(&'static str, &'static str); 32] = [
         ("time", "t0"),
         ("strain", "1"),
         ("shear_rate", "1/t0"),
@@ -113,10 +113,16 @@ impl Sample {
         ("ke_rot", "k_e"),
         ("max_overlap", "1"),
         ("pxy_minus_pyx_el", "k_e/d^3"),
+        ("q_xx", "1"),
+        ("q_yy", "1"),
+        ("q_zz", "1"),
+        ("q_xy", "1"),
+        ("q_xz", "1"),
+        ("q_yz", "1"),
     ];
 
     /// The values in the order of [`Sample::COLUMNS`].
-    pub fn values(&self) -> [Real; 26] {
+    pub fn values(&self) -> [Real; 32] {
         let p = self.p();
         [
             self.time,
@@ -145,6 +151,12 @@ impl Sample {
             self.ke_rot,
             self.max_overlap,
             self.pressure_el[(0, 1)] - self.pressure_el[(1, 0)],
+            self.q[(0, 0)],
+            self.q[(1, 1)],
+            self.q[(2, 2)],
+            self.q[(0, 1)],
+            self.q[(0, 2)],
+            self.q[(1, 2)],
         ]
     }
 }

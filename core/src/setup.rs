@@ -53,6 +53,8 @@ pub struct Mixture {
     pub density: Real,
     /// Box aspect `(L_x, L_y, L_z)` up to scale. Default cubic `(1, 1, 1)`.
     pub box_aspect: Vec3,
+    /// Explicit (small, big) shapes, overriding `small_radius`, `size_ratio` and `alpha`.
+    pub shapes: Option<(Ellipsoid, Ellipsoid)>,
 }
 
 impl Mixture {
@@ -69,6 +71,7 @@ impl Mixture {
             density: 1.0
                 / (4.0 / 3.0 * crate::math::PI * small_radius * small_radius * small_radius),
             box_aspect: Vec3::new(1.0, 1.0, 1.0),
+            shapes: None,
         }
     }
 
@@ -96,8 +99,13 @@ impl Mixture {
             (0.0..=1.0).contains(&self.big_fraction),
         )?;
         range("density", "> 0", self.density, self.density > 0.0 && self.density.is_finite())?;
-        let small = Ellipsoid::spheroid(self.small_radius, self.alpha)?;
-        let big = Ellipsoid::spheroid(self.small_radius * self.size_ratio, self.alpha)?;
+        let (small, big) = match self.shapes {
+            Some(pair) => pair,
+            None => (
+                Ellipsoid::spheroid(self.small_radius, self.alpha)?,
+                Ellipsoid::spheroid(self.small_radius * self.size_ratio, self.alpha)?,
+            ),
+        };
         let table = SpeciesTable {
             species: alloc::vec![
                 Species::new(small, small.mass(self.density)),

@@ -241,6 +241,21 @@ impl Simulation {
         self.forces_valid = false;
     }
 
+    /// Stops the drive for a relaxation: the affine flow `gamma_dot y e_x` and its vorticity
+    /// spin `-gamma_dot/2 e_z` are removed from every particle's velocities (the non-affine
+    /// fluctuations are kept), then the shear rate is set to 0. Without this, an inertial run
+    /// would carry the whole flow profile into the "relaxation" and its kinetic pressure would
+    /// decay only by momentum diffusion.
+    pub fn stop_shear(&mut self) {
+        let g = self.sys.boxx.shear_rate;
+        for i in 0..self.state.len() {
+            let flow = self.sys.boxx.flow_velocity(self.state.pos[i].y);
+            self.state.vel[i] -= flow;
+            self.state.omega[i].z += 0.5 * g;
+        }
+        self.set_shear_rate(0.0);
+    }
+
     fn strain_at(&self, step: u64) -> Real {
         self.strain_base + (step - self.step_base) as Real * self.sys.boxx.shear_rate * self.dt
     }
@@ -382,7 +397,7 @@ impl Simulation {
             }
         }
         self.step += 1;
-        self.time += dt;
+        self.time = self.step as Real * dt;
         self.forces_valid = false;
         Ok(())
     }

@@ -1,0 +1,257 @@
+//! Checkpoints: the exact state of a run, written atomically (temporary file, flush, fsync,
+//! rename), with a format version and a checksum, the newest two kept.
+//!
+//! Layout (little endian): magic `SPHJCKPT`, format version `u32`, payload length `u64`,
+//! payload, FNV-1a 64 checksum of the payload `u64`. The payload holds the resolved
+//! configuration (TOML text), the byte lengths of the output files at the checkpoint, the run
+//! counters and every bit of the state and the neighbour list.
+
+use crate::error::CliError;
+use spherojam_core::neighbor::{ListState, PairEntry};
+use spherojam_core::simulation::Snapshot;
+use spherojam_core::state::State;
+use spherojam_core::{Quat, Vec3};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+const MAGIC: &[u8; 8] = b"SPHJCKPT";
+/// Format version of the checkpoint files.
+pub const VERSION: u32 = 1;
+/// File name of the newest checkpoint.
+pub const LATEST: &str = "checkpoint.bin";
+/// File name of the one before.
+pub const PREVIOUS: &str = "checkpoint.prev.bin";
+
+/// What a checkpoint holds besides the simulation snapshot.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Checkpoint {
+    /// The resolved configuration, as in `run.toml`.
+    pub config_toml: String,
+    /// Byte length of `timeseries.csv` at the checkpoint.
+    pub timeseries_len: u64,
+    /// Byte length of `snapshots.xyz`.
+    pub snapshots_len: u64,
+    /// Whether the run had finished.
+    pub finished: bool,
+    /// Simulation snapshot.
+    pub snap: Snapshot,
+}
+
+fn fnv(data: &[u8]) -> u64 {
+    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    for &b in data {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+struct Writer(Vec<u8>);
+
+impl Writer {
+    fn u64(&mut self, x: u64) {
+        self.0.extend_from_slice(&x.to_le_bytes());
+    }
+    fn f64(&mut self, x: f64) {
+        self.u64(x.to_bits());
+    }
+    fn v3(&mut self, v: &Vec3) {
+        v.iter().for_each(|&x| self.f64(x));
+    }
+    fn bytes(&mut self, b: &[u8]) {
+        self.u64(b.len() as u64);
+        self.0.extend_from_slice(b);
+    }
+}
+
+struct Reader<'a> {
+    data: &'a [u8],
+    at: usize,
+}
+
+impl Reader<'_> {
+    fn take(&mut self, n: usize) -> Option<&[u8]> {
+        let s = self.data.get(self.at..self.at.checked_add(n)?)?;
+        self.at += n;
+        Some(s)
+    }
+    fn u64(&mut self) -> Option<u64> {
+        Some(u64::from_le_bytes(self.take(8)?.try_into().ok()?))
+    }
+    fn f64(&mut self) -> Option<f64> {
+        Some(f64::from_bits(self.u64()?))
+    }
+    fn v3(&mut self) -> Option<Vec3> {
+        Some(Vec3::new(self.f64()?, self.f64()?, self.f64()?))
+    }
+    fn len(&mut self, max: usize) -> Option<usize> {
+        let n = self.u64()? as usize;
+        (n <= max).then_some(n)
+    }
+}
+
+/// Encodes a checkpoint.
+pub fn encode(c: &Checkpoint) -> Vec<u8> {
+    let mut w = Writer(Vec::new());
+    w.bytes(c.config_toml.as_bytes());
+    w.u64(c.timeseries_len);
+    w.u64(c.snapshots_len);
+    w.u64(c.finished as u64);
+    let s = &c.snap;
+    w.u64(s.step);
+    w.f64(s.time);
+    w.f64(s.shear_rate);
+    w.f64(s.strain_base);
+    w.u64(s.step_base);
+    let st = &s.state;
+    w.u64(st.len() as u64);
+    for i in 0..st.len() {
+        w.v3(&st.pos[i]);
+        w.v3(&st.vel[i]);
+        st.quat[i].to_array().iter().for_each(|&x| w.f64(x));
+        w.v3(&st.omega[i]);
+        w.u64(st.species[i] as u64);
+    }
+    w.u64(s.list.pairs.len() as u64);
+    for e in &s.list.pairs {
+        w.u64(((e.i as u64) << 32) | e.j as u64);
+        w.f64(e.lambda);
+        w.f64(e.mu);
+    }
+    w.u64(s.list.ref_pos.len() as u64);
+    s.list.ref_pos.iter().for_each(|p| w.v3(p));
+    w.f64(s.list.ref_strain);
+    let payload = w.0;
+    let mut out = Vec::with_capacity(payload.len() + 28);
+    out.extend_from_slice(MAGIC);
+    out.extend_from_slice(&VERSION.to_le_bytes());
+    out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    out.extend_from_slice(&payload);
+    out.extend_from_slice(&fnv(&payload).to_le_bytes());
+    out
+}
+
+/// Decodes a checkpoint; `what` names the file in errors.
+pub fn decode(data: &[u8], what: &Path) -> Result<Checkpoint, CliError> {
+    let bad = |why: &str| {
+        CliError::Input(format!(
+            "checkpoint {} is corrupt or truncated ({why}); resume from a copy of {PREVIOUS} or rerun with --force",
+            what.display()
+        ))
+    };
+    if data.len() < 28 || &data[..8] != MAGIC {
+        return Err(bad("not a spherojam checkpoint"));
+    }
+    let version = u32::from_le_bytes(data[8..12].try_into().unwrap());
+    if version != VERSION {
+        return Err(CliError::Input(format!(
+            "checkpoint {} has format version {version}; this spherojam reads version {VERSION}",
+            what.display()
+        )));
+    }
+    let len = u64::from_le_bytes(data[12..20].try_into().unwrap()) as usize;
+    if data.len() != 28 + len {
+        return Err(bad("length mismatch"));
+    }
+    let payload = &data[20..20 + len];
+    let sum = u64::from_le_bytes(data[20 + len..].try_into().unwrap());
+    if fnv(payload) != sum {
+        return Err(bad("checksum mismatch"));
+    }
+    let mut r = Reader { data: payload, at: 0 };
+    let mut parse = || -> Option<Checkpoint> {
+        let r = &mut r;
+        let n = r.len(len)?;
+        let config_toml = String::from_utf8(r.take(n)?.to_vec()).ok()?;
+        let timeseries_len = r.u64()?;
+        let snapshots_len = r.u64()?;
+        let finished = r.u64()? != 0;
+        let step = r.u64()?;
+        let time = r.f64()?;
+        let shear_rate = r.f64()?;
+        let strain_base = r.f64()?;
+        let step_base = r.u64()?;
+        let n = r.len(len / 8)?;
+        let mut st = State {
+            pos: Vec::with_capacity(n),
+            vel: Vec::with_capacity(n),
+            quat: Vec::with_capacity(n),
+            omega: Vec::with_capacity(n),
+            species: Vec::with_capacity(n),
+        };
+        for _ in 0..n {
+            st.pos.push(r.v3()?);
+            st.vel.push(r.v3()?);
+            st.quat.push(Quat::from_array([r.f64()?, r.f64()?, r.f64()?, r.f64()?]));
+            st.omega.push(r.v3()?);
+            st.species.push(u16::try_from(r.u64()?).ok()?);
+        }
+        let m = r.len(len / 8)?;
+        let mut pairs = Vec::with_capacity(m);
+        for _ in 0..m {
+            let ij = r.u64()?;
+            pairs.push(PairEntry {
+                i: (ij >> 32) as u32,
+                j: ij as u32,
+                lambda: r.f64()?,
+                mu: r.f64()?,
+            });
+        }
+        let k = r.len(len / 8)?;
+        let ref_pos = (0..k).map(|_| r.v3()).collect::<Option<Vec<_>>>()?;
+        let ref_strain = r.f64()?;
+        Some(Checkpoint {
+            config_toml,
+            timeseries_len,
+            snapshots_len,
+            finished,
+            snap: Snapshot {
+                state: st,
+                list: ListState { pairs, ref_pos, ref_strain },
+                step,
+                time,
+                shear_rate,
+                strain_base,
+                step_base,
+            },
+        })
+    };
+    let c = parse().ok_or_else(|| bad("malformed payload"))?;
+    if r.at != len {
+        return Err(bad("trailing bytes"));
+    }
+    Ok(c)
+}
+
+/// Writes `bytes` to `dir/name` atomically: a temporary file, flushed and synced, then renamed.
+pub fn write_atomic(dir: &Path, name: &str, bytes: &[u8]) -> Result<(), CliError> {
+    let tmp = dir.join(format!(".{name}.tmp"));
+    let dest = dir.join(name);
+    let werr = |source| CliError::Write { path: dest.clone(), source };
+    let mut f = std::fs::File::create(&tmp).map_err(werr)?;
+    f.write_all(bytes).map_err(werr)?;
+    f.sync_all().map_err(werr)?;
+    drop(f);
+    std::fs::rename(&tmp, &dest).map_err(werr)
+}
+
+/// Saves a checkpoint, keeping the previous one as [`PREVIOUS`].
+pub fn save(dir: &Path, c: &Checkpoint) -> Result<(), CliError> {
+    let latest = dir.join(LATEST);
+    if latest.exists() {
+        std::fs::rename(&latest, dir.join(PREVIOUS))
+            .map_err(|source| CliError::Write { path: latest.clone(), source })?;
+    }
+    write_atomic(dir, LATEST, &encode(c))
+}
+
+/// Loads the newest checkpoint of a run directory.
+pub fn load(dir: &Path) -> Result<Checkpoint, CliError> {
+    let path: PathBuf = dir.join(LATEST);
+    let prev = dir.join(PREVIOUS);
+    // A kill between the two renames of `save` leaves only the previous one.
+    let path = if !path.exists() && prev.exists() { prev } else { path };
+    let data =
+        std::fs::read(&path).map_err(|source| CliError::Read { path: path.clone(), source })?;
+    decode(&data, &path)
+}

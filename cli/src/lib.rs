@@ -1,0 +1,10 @@
+//! The library behind the `spherojam` binary: configuration, run directories, checkpoints,
+//! output formats and commands. All physics comes from `spherojam-core`.
+
+pub mod checkpoint;
+pub mod config;
+pub mod contact_cmd;
+pub mod error;
+pub mod run;
+pub mod summary;
+pub mod xyz;

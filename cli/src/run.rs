@@ -1,0 +1,365 @@
+//! The run driver of `spherojam shear` and `spherojam relax`: one directory per run with
+//! `run.toml`, `timeseries.csv`, `snapshots.xyz`, `summary.json` and checkpoints; resumable
+//! with `--resume DIR` to byte-identical outputs.
+//!
+//! Order of work at each step boundary (so that a resumed run repeats exactly what the
+//! uninterrupted one did): checkpoint if due (with the output lengths at that moment), start
+//! the relaxation if this is its first step, sample, snapshot, check the stop conditions,
+//! step.
+
+use crate::checkpoint::{self, Checkpoint};
+use crate::config::{CheckpointEvery, Protocol, Resolved, RunArgs, RunConfig, parse_config};
+use crate::error::CliError;
+use crate::summary::{Table, summarize};
+use crate::xyz;
+use indicatif::{ProgressBar, ProgressStyle};
+use spherojam_core::force::SerialBackend;
+use spherojam_core::neighbor::NeighborList;
+use spherojam_core::observe::Sample;
+use spherojam_core::setup::sheared_mixture;
+use spherojam_core::simulation::Simulation;
+use std::fs::{File, OpenOptions};
+use std::io::{BufWriter, IsTerminal, Write};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Files of a run directory.
+pub const RUN_TOML: &str = "run.toml";
+/// Time series.
+pub const TIMESERIES: &str = "timeseries.csv";
+/// Snapshots.
+pub const SNAPSHOTS: &str = "snapshots.xyz";
+/// Summary.
+pub const SUMMARY: &str = "summary.json";
+const OURS: [&str; 6] =
+    [RUN_TOML, TIMESERIES, SNAPSHOTS, SUMMARY, checkpoint::LATEST, checkpoint::PREVIOUS];
+
+/// The instruction set the binary was compiled for.
+pub fn instruction_set() -> &'static str {
+    if cfg!(target_feature = "avx512f") {
+        "avx512f"
+    } else if cfg!(target_feature = "avx2") {
+        "avx2"
+    } else if cfg!(target_feature = "sse4.2") {
+        "sse4.2"
+    } else if cfg!(target_arch = "x86_64") {
+        "x86-64 baseline (sse2)"
+    } else if cfg!(target_arch = "aarch64") {
+        "aarch64 neon"
+    } else {
+        "portable"
+    }
+}
+
+fn utc_now() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    let (days, rem) = (secs / 86400, secs % 86400);
+    // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
+    let z = days as i64 + 719468;
+    let era = z.div_euclid(146097);
+    let doe = z - era * 146097;
+    let yoe = (doe - doe / 1460 + doe / 36524 - doe / 146096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!("{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z", rem / 3600, rem / 60 % 60, rem % 60)
+}
+
+fn run_toml(res: &Resolved, backend: &str) -> String {
+    let body = toml::to_string(&res.config).expect("config serialises");
+    format!(
+        "# spherojam {} run: rerun with `spherojam {} --config run.toml --out NEW_DIR`\n# program = \"spherojam {}\"\n# backend = \"{backend}\"\n# instruction_set = \"{}\"\n# started = \"{}\"\n{body}",
+        res.protocol.name(),
+        res.protocol.name(),
+        env!("CARGO_PKG_VERSION"),
+        instruction_set(),
+        utc_now()
+    )
+}
+
+fn werr(path: &Path) -> impl Fn(std::io::Error) -> CliError + '_ {
+    move |source| CliError::Write { path: path.to_path_buf(), source }
+}
+
+fn open_append(path: &Path, len: u64) -> Result<BufWriter<File>, CliError> {
+    let f = OpenOptions::new()
+        .write(true)
+        .open(path)
+        .map_err(|source| CliError::Read { path: path.to_path_buf(), source })?;
+    let have = f.metadata().map_err(werr(path))?.len();
+    if have < len {
+        return Err(CliError::Input(format!(
+            "{} is shorter ({have} bytes) than at the last checkpoint ({len} bytes): the output was truncated; rerun with --force",
+            path.display()
+        )));
+    }
+    f.set_len(len).map_err(werr(path))?;
+    let mut f = f;
+    std::io::Seek::seek(&mut f, std::io::SeekFrom::End(0)).map_err(werr(path))?;
+    Ok(BufWriter::new(f))
+}
+
+/// Progress reporting: a bar on a terminal, plain lines otherwise, nothing with `--quiet`.
+struct Progress {
+    bar: Option<ProgressBar>,
+    plain: bool,
+    total: u64,
+    started: Instant,
+    last_line: Instant,
+    start_step: u64,
+}
+
+impl Progress {
+    fn new(quiet: bool, total: u64, start_step: u64) -> Self {
+        let tty = std::io::stderr().is_terminal();
+        let bar = (!quiet && tty).then(|| {
+            let b = ProgressBar::new(total);
+            b.set_style(
+                ProgressStyle::with_template("{bar:30} {pos}/{len} steps {msg} ETA {eta}")
+                    .unwrap_or_else(|_| ProgressStyle::default_bar()),
+            );
+            b.set_position(start_step);
+            b
+        });
+        Progress {
+            bar,
+            plain: !quiet && !tty,
+            total,
+            started: Instant::now(),
+            last_line: Instant::now(),
+            start_step,
+        }
+    }
+
+    fn update(&mut self, step: u64, strain: f64, p: f64) {
+        let rate = (step - self.start_step) as f64 / self.started.elapsed().as_secs_f64().max(1e-9);
+        if let Some(b) = &self.bar {
+            b.set_position(step.min(self.total));
+            b.set_message(format!("strain {strain:.4} | {rate:.0} steps/s | p {p:.3e}"));
+        } else if self.plain && self.last_line.elapsed().as_secs_f64() >= 30.0 {
+            self.last_line = Instant::now();
+            let eta = self.total.saturating_sub(step) as f64 / rate.max(1e-9);
+            eprintln!(
+                "spherojam: step {step}/{} strain {strain:.4} {rate:.0} steps/s p {p:.3e} ETA {eta:.0} s",
+                self.total
+            );
+        }
+    }
+
+    fn finish(&self) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
+        }
+    }
+}
+
+/// `spherojam shear` / `spherojam relax`.
+pub fn run(protocol: Protocol, args: &RunArgs) -> Result<(), CliError> {
+    let (res, dir, resume) = match &args.resume {
+        Some(dir) => {
+            let path = dir.join(RUN_TOML);
+            let text = std::fs::read_to_string(&path)
+                .map_err(|source| CliError::Read { path: path.clone(), source })?;
+            let cfg: RunConfig = parse_config(&text, &path.display().to_string())?;
+            let mut res = cfg.validate(protocol)?;
+            res.out = dir.clone();
+            let ck = checkpoint::load(dir)?;
+            if ck.config_toml != toml::to_string(&res.config).expect("config serialises") {
+                return Err(CliError::Input(format!(
+                    "{} does not match the configuration in its checkpoint: was run.toml edited? Restore it or rerun with --force",
+                    path.display()
+                )));
+            }
+            (res, dir.clone(), Some(ck))
+        }
+        None => {
+            let res = args.resolve()?.validate(protocol)?;
+            let dir = res.out.clone();
+            prepare_dir(&dir, args.force)?;
+            (res, dir, None)
+        }
+    };
+    execute(&res, &dir, resume, args.quiet)
+}
+
+fn prepare_dir(dir: &Path, force: bool) -> Result<(), CliError> {
+    if dir.exists() {
+        if !dir.is_dir() {
+            return Err(CliError::Input(format!(
+                "{} exists and is not a directory",
+                dir.display()
+            )));
+        }
+        let used = OURS.iter().any(|f| dir.join(f).exists());
+        if used && !force {
+            return Err(CliError::Input(format!(
+                "run directory {} already holds a run: pass --force to replace it, --resume {} to continue it, or --out another directory",
+                dir.display(),
+                dir.display()
+            )));
+        }
+        for f in OURS {
+            let p = dir.join(f);
+            if p.exists() {
+                std::fs::remove_file(&p).map_err(werr(&p))?;
+            }
+        }
+    }
+    std::fs::create_dir_all(dir).map_err(werr(dir))
+}
+
+fn execute(
+    res: &Resolved,
+    dir: &Path,
+    resume: Option<Checkpoint>,
+    quiet: bool,
+) -> Result<(), CliError> {
+    let c = &res.config;
+    let (sys, state) = sheared_mixture(&res.mixture, res.model, c.shear_rate, c.seed)
+        .map_err(|e| CliError::Input(e.to_string()))?;
+    let mut sim = Simulation::new(
+        sys,
+        state,
+        NeighborList::new(c.skin),
+        Box::new(SerialBackend::new()),
+        c.dt,
+        res.dynamics,
+    )
+    .map_err(|e| CliError::Input(e.to_string()))?;
+    let backend = sim.backend_name();
+    let config_toml = toml::to_string(&res.config).expect("config serialises");
+    let ts_path: PathBuf = dir.join(TIMESERIES);
+    let sn_path: PathBuf = dir.join(SNAPSHOTS);
+    let (mut ts, mut sn) = match resume {
+        Some(ck) => {
+            if ck.finished {
+                // Killed after the last checkpoint: only the summary may be missing.
+                if !dir.join(SUMMARY).exists() {
+                    write_summary(res, dir)?;
+                }
+                if !quiet {
+                    eprintln!("spherojam: run in {} is complete", dir.display());
+                }
+                return Ok(());
+            }
+            let ts = open_append(&ts_path, ck.timeseries_len)?;
+            let sn = open_append(&sn_path, ck.snapshots_len)?;
+            sim.restore(ck.snap);
+            (ts, sn)
+        }
+        None => {
+            std::fs::write(dir.join(RUN_TOML), run_toml(res, backend))
+                .map_err(werr(&dir.join(RUN_TOML)))?;
+            let mut ts = BufWriter::new(File::create(&ts_path).map_err(werr(&ts_path))?);
+            let header: Vec<String> =
+                Sample::COLUMNS.iter().map(|(n, u)| format!("{n} [{u}]")).collect();
+            writeln!(ts, "{}", header.join(",")).map_err(werr(&ts_path))?;
+            let sn = BufWriter::new(File::create(&sn_path).map_err(werr(&sn_path))?);
+            (ts, sn)
+        }
+    };
+    let relax = res.protocol == Protocol::Relax;
+    let shear_steps = res.shear_steps;
+    let max_steps =
+        if relax { shear_steps + (c.relax_time_max / c.dt).ceil() as u64 } else { shear_steps };
+    let mut progress = Progress::new(quiet, max_steps, sim.step);
+    let mut last_ck_step = sim.step;
+    let mut last_ck_time = Instant::now();
+    let mut first = true;
+    let mut last_sample_step = None;
+    let fail = |e: spherojam_core::simulation::SimError| {
+        CliError::Input(format!("{e}; the last good checkpoint is in {}", dir.display()))
+    };
+    loop {
+        let step = sim.step;
+        let due = match res.checkpoint {
+            CheckpointEvery::Steps(k) => step % k == 0,
+            CheckpointEvery::Wall(d) => last_ck_time.elapsed() >= d,
+        };
+        if (due || first) && !(first && step == last_ck_step && step != 0) {
+            ts.flush().map_err(werr(&ts_path))?;
+            sn.flush().map_err(werr(&sn_path))?;
+            ts.get_ref().sync_data().map_err(werr(&ts_path))?;
+            sn.get_ref().sync_data().map_err(werr(&sn_path))?;
+            let ck = Checkpoint {
+                config_toml: config_toml.clone(),
+                timeseries_len: ts.get_ref().metadata().map_err(werr(&ts_path))?.len(),
+                snapshots_len: sn.get_ref().metadata().map_err(werr(&sn_path))?.len(),
+                finished: false,
+                snap: sim.snapshot(),
+            };
+            checkpoint::save(dir, &ck)?;
+            last_ck_step = step;
+            last_ck_time = Instant::now();
+        }
+        first = false;
+        if relax && step == shear_steps && sim.sys.boxx.shear_rate != 0.0 {
+            sim.stop_shear();
+        }
+        let mut stop = step >= max_steps;
+        if step % c.sample_every == 0 || stop {
+            let s = sim.sample();
+            write_row(&mut ts, &s).map_err(werr(&ts_path))?;
+            last_sample_step = Some(step);
+            progress.update(step, s.strain, s.p());
+            if relax && step > shear_steps && (s.p() < c.relax_p_stop || !s.p().is_finite()) {
+                stop = true;
+            }
+        }
+        if c.snapshot_every > 0 && step % c.snapshot_every == 0 {
+            sn.write_all(xyz::frame(&sim.sys, &sim.state, sim.time, step).as_bytes())
+                .map_err(werr(&sn_path))?;
+        }
+        if stop {
+            break;
+        }
+        sim.step().map_err(fail)?;
+    }
+    let _ = last_sample_step;
+    // The final state as the last frame (unless it was just written).
+    if c.snapshot_every == 0 || sim.step % c.snapshot_every != 0 {
+        sn.write_all(xyz::frame(&sim.sys, &sim.state, sim.time, sim.step).as_bytes())
+            .map_err(werr(&sn_path))?;
+    }
+    ts.flush().map_err(werr(&ts_path))?;
+    sn.flush().map_err(werr(&sn_path))?;
+    progress.finish();
+    let ck = Checkpoint {
+        config_toml,
+        timeseries_len: std::fs::metadata(&ts_path).map_err(werr(&ts_path))?.len(),
+        snapshots_len: std::fs::metadata(&sn_path).map_err(werr(&sn_path))?.len(),
+        finished: true,
+        snap: sim.snapshot(),
+    };
+    checkpoint::save(dir, &ck)?;
+    write_summary(res, dir)?;
+    if !quiet {
+        eprintln!(
+            "spherojam: {} run finished at step {} (strain {:.4}); results in {}",
+            res.protocol.name(),
+            sim.step,
+            sim.sys.boxx.strain(),
+            dir.display()
+        );
+    }
+    Ok(())
+}
+
+fn write_summary(res: &Resolved, dir: &Path) -> Result<(), CliError> {
+    let c = &res.config;
+    let table = Table::read(&dir.join(TIMESERIES))?;
+    let fit = (res.protocol == Protocol::Relax).then_some((c.fit_p_min, c.fit_p_max));
+    let summary = summarize(&table, res.protocol.name(), c.transient, fit);
+    let text = serde_json::to_string_pretty(&summary).expect("summary serialises") + "\n";
+    checkpoint::write_atomic(dir, SUMMARY, text.as_bytes())
+}
+
+fn write_row(w: &mut impl Write, s: &Sample) -> std::io::Result<()> {
+    let row: Vec<String> = s.values().iter().map(|v| format!("{v:e}")).collect();
+    writeln!(w, "{}", row.join(","))
+}

@@ -1,0 +1,193 @@
+//! `summary.json`: steady-state means with block-averaged standard errors (seed eq. 1.15,
+//! block size chosen from the data), computed from `timeseries.csv` itself so that a resumed
+//! run and an uninterrupted one give the same bytes. For `relax`, also the relaxation time from
+//! a fit of `ln p` against time and `tau_diss = 2 E / (sigma gamma_dot)` from the sheared part.
+
+use crate::error::CliError;
+use serde_json::{Map, Value, json};
+use spherojam_core::analysis::{BlockEstimate, block_average, line_fit};
+use spherojam_core::observe::{Sample, largest_eigen};
+use spherojam_core::{Mat3, Vec3};
+use std::path::Path;
+
+/// The columns of a time series, by name.
+#[derive(Debug)]
+pub struct Table {
+    names: Vec<String>,
+    rows: Vec<Vec<f64>>,
+}
+
+impl Table {
+    /// Parses `timeseries.csv` (header `name [unit],...`).
+    pub fn read(path: &Path) -> Result<Table, CliError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| CliError::Read { path: path.to_path_buf(), source })?;
+        let mut lines = text.lines();
+        let header = lines
+            .next()
+            .ok_or_else(|| CliError::Input(format!("{}: empty file", path.display())))?;
+        let names: Vec<String> =
+            header.split(',').map(|h| h.split(" [").next().unwrap_or(h).to_string()).collect();
+        let mut rows = Vec::new();
+        for (k, line) in lines.enumerate() {
+            let row: Vec<f64> =
+                line.split(',').map(|x| x.parse::<f64>()).collect::<Result<_, _>>().map_err(
+                    |e| {
+                        CliError::Input(format!(
+                            "{}: line {}: {e} (corrupt time series)",
+                            path.display(),
+                            k + 2
+                        ))
+                    },
+                )?;
+            if row.len() != names.len() {
+                return Err(CliError::Input(format!(
+                    "{}: line {} has {} columns, the header {} (corrupt time series)",
+                    path.display(),
+                    k + 2,
+                    row.len(),
+                    names.len()
+                )));
+            }
+            rows.push(row);
+        }
+        Ok(Table { names, rows })
+    }
+
+    fn col(&self, name: &str) -> usize {
+        self.names
+            .iter()
+            .position(|n| n == name)
+            .unwrap_or_else(|| panic!("column {name} is written by core"))
+    }
+
+    /// A column restricted to the selected rows.
+    pub fn column(&self, name: &str, rows: &[usize]) -> Vec<f64> {
+        let c = self.col(name);
+        rows.iter().map(|&r| self.rows[r][c]).collect()
+    }
+
+    /// Number of rows.
+    pub fn len(&self) -> usize {
+        self.rows.len()
+    }
+
+    /// Whether there are no rows.
+    pub fn is_empty(&self) -> bool {
+        self.rows.is_empty()
+    }
+}
+
+fn est_json(e: &BlockEstimate) -> Value {
+    json!({"mean": e.mean, "error": e.error, "block_size": e.block_size, "blocks": e.blocks})
+}
+
+/// Ratio `mean(a)/mean(b)` with the delta-method error from blocks of `a - r b`.
+fn ratio(a: &[f64], b: &[f64]) -> BlockEstimate {
+    let ma = a.iter().sum::<f64>() / a.len() as f64;
+    let mb = b.iter().sum::<f64>() / b.len() as f64;
+    let r = ma / mb;
+    let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| x - r * y).collect();
+    let e = block_average(&d);
+    BlockEstimate { mean: r, error: e.error / mb.abs(), block_size: e.block_size, blocks: e.blocks }
+}
+
+/// Computes the summary. `transient`: strain skipped; relax fit window `(p_min, p_max)`.
+pub fn summarize(table: &Table, protocol: &str, transient: f64, fit: Option<(f64, f64)>) -> Value {
+    let _ = Sample::COLUMNS;
+    let rate_col = table.column("shear_rate", &(0..table.len()).collect::<Vec<_>>());
+    let strain_col = table.column("strain", &(0..table.len()).collect::<Vec<_>>());
+    let steady: Vec<usize> =
+        (0..table.len()).filter(|&r| rate_col[r] > 0.0 && strain_col[r] >= transient).collect();
+    let mut q = Map::new();
+    let gamma = steady.first().map(|&r| rate_col[r]).unwrap_or(0.0);
+    if steady.len() >= 4 {
+        let p = table.column("p", &steady);
+        let sigma = table.column("sigma", &steady);
+        for name in [
+            "p",
+            "sigma",
+            "energy",
+            "z",
+            "z_nr",
+            "o_flow",
+            "o_gradient",
+            "o_vorticity",
+            "p2_contacts",
+            "rotation_rate",
+        ] {
+            q.insert(name.into(), est_json(&block_average(&table.column(name, &steady))));
+        }
+        let eta: Vec<f64> = p.iter().map(|x| x / gamma).collect();
+        let bag: Vec<f64> = p.iter().map(|x| x / (gamma * gamma)).collect();
+        q.insert("eta_p".into(), est_json(&block_average(&eta)));
+        q.insert("B_p".into(), est_json(&block_average(&bag)));
+        q.insert("mu".into(), est_json(&ratio(&sigma, &p)));
+        q.insert("p_el_over_p".into(), est_json(&ratio(&table.column("p_el", &steady), &p)));
+        // S2 from the time-averaged order tensor (ERRATA), error from its projection.
+        let comp = |n: &str| table.column(n, &steady);
+        let (xx, yy, zz, xy, xz, yz) =
+            (comp("q_xx"), comp("q_yy"), comp("q_zz"), comp("q_xy"), comp("q_xz"), comp("q_yz"));
+        let m = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+        let qm = Mat3::new(m(&xx), m(&xy), m(&xz), m(&xy), m(&yy), m(&yz), m(&xz), m(&yz), m(&zz));
+        let (s2, dir) = largest_eigen(&qm);
+        let proj: Vec<f64> = (0..steady.len())
+            .map(|k| {
+                let qk = Mat3::new(xx[k], xy[k], xz[k], xy[k], yy[k], yz[k], xz[k], yz[k], zz[k]);
+                dir.dot(&(qk * dir))
+            })
+            .collect();
+        let e = block_average(&proj);
+        q.insert("S2".into(), json!({"mean": s2, "error": e.error, "block_size": e.block_size, "blocks": e.blocks, "director": [dir.x, dir.y, dir.z]}));
+        let _ = Vec3::zeros();
+    }
+    let mut out = Map::new();
+    out.insert("protocol".into(), json!(protocol));
+    out.insert("shear_rate".into(), json!(gamma));
+    out.insert("transient_strain".into(), json!(transient));
+    out.insert("samples".into(), json!(steady.len()));
+    out.insert("steady_state".into(), Value::Object(q.clone()));
+    if let Some((pmin, pmax)) = fit {
+        let relax: Vec<usize> = (0..table.len()).filter(|&r| rate_col[r] == 0.0).collect();
+        let t = table.column("time", &relax);
+        let p = table.column("p", &relax);
+        let t0 = t.first().copied().unwrap_or(0.0);
+        let (x, y): (Vec<f64>, Vec<f64>) = t
+            .iter()
+            .zip(&p)
+            .filter(|&(_, &p)| p > pmin && p < pmax)
+            .map(|(t, p)| (t - t0, p.ln()))
+            .unzip();
+        let mut r = Map::new();
+        r.insert("fit_window".into(), json!([pmin, pmax]));
+        r.insert("points".into(), json!(x.len()));
+        match line_fit(&x, &y) {
+            Some(f) if f.slope < 0.0 => {
+                r.insert(
+                    "tau".into(),
+                    json!({"mean": -1.0 / f.slope, "error": f.slope_error / (f.slope * f.slope)}),
+                );
+            }
+            Some(_) => {
+                r.insert("tau".into(), Value::Null);
+                r.insert("note".into(), json!("ln p does not decrease in the fit window"));
+            }
+            None => {
+                r.insert("tau".into(), Value::Null);
+                r.insert(
+                    "note".into(),
+                    json!("fewer than 3 samples in the fit window: widen it or sample more often"),
+                );
+            }
+        }
+        let get =
+            |k: &str| q.get(k).and_then(|v| Some((v["mean"].as_f64()?, v["error"].as_f64()?)));
+        if let (Some((e, de)), Some((s, ds))) = (get("energy"), get("sigma")) {
+            let td = 2.0 * e / (s * gamma);
+            let err = td * ((de / e).powi(2) + (ds / s).powi(2)).sqrt();
+            r.insert("tau_diss".into(), json!({"mean": td, "error": err}));
+        }
+        out.insert("relaxation".into(), Value::Object(r));
+    }
+    Value::Object(out)
+}

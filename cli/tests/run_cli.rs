@@ -1,0 +1,414 @@
+//! Contracts of `spherojam shear` / `spherojam relax` run directories:
+//! * a run killed with SIGKILL at random moments, several times, and resumed each time gives
+//!   `timeseries.csv`, `snapshots.xyz`, `summary.json` and the final checkpoint identical byte
+//!   for byte to those of the same run uninterrupted (and `run.toml` identical but for its
+//!   start time);
+//! * at least 25 bad inputs each give exit code 2, a one-line message naming the parameter, no
+//!   panic and no files;
+//! * the written `run.toml` reruns identically; the default file of `config --print-default`
+//!   parses to the defaults;
+//! * the last extended-XYZ frame parses back to exactly the final state of the checkpoint;
+//! * corrupt checkpoints and truncated outputs are detected (exit 2); an existing run
+//!   directory is never overwritten without `--force`;
+//! * `relax` fits a relaxation time.
+
+use spherojam_cli::checkpoint;
+use spherojam_cli::config::{RunConfig, parse_config};
+use spherojam_cli::xyz;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+fn bin() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_spherojam"));
+    c.stdin(Stdio::null());
+    c
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("spherojam-run-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn read(p: &Path) -> Vec<u8> {
+    std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+fn without_start_time(p: &Path) -> String {
+    String::from_utf8(read(p))
+        .unwrap()
+        .lines()
+        .filter(|l| !l.starts_with("# started"))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+/// About 6000 steps of 128 particles: long enough to be killed several times.
+const KILLABLE: [&str; 16] = [
+    "--n",
+    "128",
+    "--phi",
+    "0.62",
+    "--shear-rate",
+    "5e-3",
+    "--strain",
+    "1.5",
+    "--sample-every",
+    "7",
+    "--snapshot-every",
+    "900",
+    "--checkpoint-every",
+    "0.07",
+    "--quiet",
+    "--transient=0.2",
+];
+
+#[test]
+fn killed_and_resumed_runs_are_byte_identical() {
+    let root = scratch("kill");
+    let reference = root.join("reference");
+    let st = bin().arg("shear").args(KILLABLE).arg("--out").arg(&reference).status().unwrap();
+    assert!(st.success());
+    let victim = root.join("victim");
+    // Deterministic "random" kill delays.
+    let mut s = 0x2545F4914F6CDD1Du64;
+    let mut kills = 0;
+    let mut finished = false;
+    for attempt in 0..40 {
+        let mut cmd = bin();
+        if attempt == 0 {
+            cmd.arg("shear").args(KILLABLE).arg("--out").arg(&victim);
+        } else {
+            cmd.arg("shear").arg("--resume").arg(&victim).arg("--quiet");
+        }
+        let mut child = cmd.spawn().unwrap();
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        let delay = Duration::from_millis(30 + s % 250);
+        std::thread::sleep(delay);
+        match child.try_wait().unwrap() {
+            Some(status) => {
+                assert!(status.success(), "attempt {attempt} failed: {status:?}");
+                finished = true;
+                break;
+            }
+            None => {
+                child.kill().unwrap(); // SIGKILL on Unix
+                child.wait().unwrap();
+                kills += 1;
+            }
+        }
+    }
+    assert!(finished, "the run never finished");
+    assert!(kills >= 3, "only {kills} kills landed: the run is too short for this test");
+    for f in ["timeseries.csv", "snapshots.xyz", "summary.json"] {
+        let (a, b) = (read(&reference.join(f)), read(&victim.join(f)));
+        assert!(a == b, "{f} differs after {kills} kills ({} vs {} bytes)", a.len(), b.len());
+    }
+    // The final checkpoints hold the same state bit for bit (their configurations differ only
+    // in the output directory).
+    let (ca, mut cb) = (checkpoint::load(&reference).unwrap(), checkpoint::load(&victim).unwrap());
+    assert!(ca.finished && cb.finished);
+    cb.config_toml = ca.config_toml.clone();
+    assert!(
+        checkpoint::encode(&ca) == checkpoint::encode(&cb),
+        "final states differ after {kills} kills"
+    );
+    assert_eq!(ca.snap.state.hash(), cb.snap.state.hash());
+    assert_eq!((ca.timeseries_len, ca.snapshots_len), (cb.timeseries_len, cb.snapshots_len));
+    assert_eq!(
+        without_start_time(&reference.join("run.toml"))
+            .replace(&reference.display().to_string(), "X"),
+        without_start_time(&victim.join("run.toml")).replace(&victim.display().to_string(), "X")
+    );
+    // Resuming a finished run does nothing and changes nothing.
+    let before = read(&victim.join("timeseries.csv"));
+    let st = bin().arg("shear").arg("--resume").arg(&victim).arg("--quiet").status().unwrap();
+    assert!(st.success());
+    assert_eq!(before, read(&victim.join("timeseries.csv")));
+}
+
+const SMALL: [&str; 11] = [
+    "--n",
+    "64",
+    "--phi",
+    "0.6",
+    "--shear-rate",
+    "1e-2",
+    "--strain",
+    "0.25",
+    "--sample-every",
+    "10",
+    "--quiet",
+];
+
+#[test]
+fn run_toml_reruns_identically_and_xyz_parses_back() {
+    let root = scratch("roundtrip");
+    let a = root.join("a");
+    assert!(
+        bin()
+            .arg("shear")
+            .args(SMALL)
+            .args(["--snapshot-every", "100"])
+            .arg("--out")
+            .arg(&a)
+            .status()
+            .unwrap()
+            .success()
+    );
+    let b = root.join("b");
+    let st = bin()
+        .arg("shear")
+        .arg("--config")
+        .arg(a.join("run.toml"))
+        .arg("--out")
+        .arg(&b)
+        .arg("--quiet")
+        .status()
+        .unwrap();
+    assert!(st.success());
+    for f in ["timeseries.csv", "snapshots.xyz", "summary.json"] {
+        assert!(read(&a.join(f)) == read(&b.join(f)), "{f} differs on rerun from run.toml");
+    }
+    // 500 steps / 10 + 1 rows plus the header.
+    let ts = String::from_utf8(read(&a.join("timeseries.csv"))).unwrap();
+    assert_eq!(ts.lines().count(), 52);
+    assert!(ts.starts_with("time [t0],strain [1],shear_rate [1/t0],p [k_e/d^3],sigma [k_e/d^3]"));
+    // The last frame is the final state, bit for bit.
+    let frames = xyz::parse(&String::from_utf8(read(&a.join("snapshots.xyz"))).unwrap()).unwrap();
+    assert_eq!(frames.len(), 6, "frames at steps 0, 100, ..., 500");
+    let last = frames.last().unwrap();
+    let ck = checkpoint::load(&a).unwrap();
+    assert!(ck.finished);
+    let st = &ck.snap.state;
+    assert_eq!(last.state.species, st.species);
+    assert_eq!(last.state.pos, st.pos);
+    assert_eq!(last.state.vel, st.vel);
+    assert_eq!(last.state.omega, st.omega);
+    assert_eq!(last.state.quat, st.quat);
+    let keys: std::collections::HashMap<_, _> = last.keys.iter().cloned().collect();
+    assert_eq!(keys["Step"], "500");
+    assert!((keys["Strain"].parse::<f64>().unwrap() - 0.25).abs() < 1e-12);
+    let offset: f64 = keys["LE_offset"].parse().unwrap();
+    assert_eq!(last.lattice[3], offset, "a2 of the lattice carries the Lees-Edwards offset");
+    // Summary has the documented quantities with errors.
+    let sum: serde_json::Value = serde_json::from_slice(&read(&a.join("summary.json"))).unwrap();
+    for k in [
+        "p",
+        "sigma",
+        "energy",
+        "z",
+        "o_flow",
+        "o_gradient",
+        "o_vorticity",
+        "S2",
+        "eta_p",
+        "B_p",
+        "mu",
+        "p_el_over_p",
+    ] {
+        let e = &sum["steady_state"][k];
+        assert!(e["mean"].is_number() && e["error"].is_number(), "summary lacks {k}: {e}");
+    }
+    let o: f64 = ["o_flow", "o_gradient", "o_vorticity"]
+        .iter()
+        .map(|k| sum["steady_state"][k]["mean"].as_f64().unwrap())
+        .sum();
+    assert!((o - 1.0).abs() < 1e-12, "sum of O_k = {o}");
+}
+
+#[test]
+fn printed_default_config_parses_to_the_defaults() {
+    let o = bin().args(["config", "--print-default"]).output().unwrap();
+    assert!(o.status.success());
+    let text = String::from_utf8(o.stdout).unwrap();
+    let cfg = parse_config(&text, "default").unwrap();
+    let expected = RunConfig { strain: Some(0.2), ..RunConfig::default() };
+    assert_eq!(cfg, expected);
+    assert!(
+        text.lines().filter(|l| l.contains('=')).all(|l| l.contains('#')),
+        "every key is commented"
+    );
+}
+
+#[test]
+fn existing_runs_and_corrupt_files_are_refused() {
+    let root = scratch("refuse");
+    let a = root.join("a");
+    assert!(bin().arg("shear").args(SMALL).arg("--out").arg(&a).status().unwrap().success());
+    let ts = read(&a.join("timeseries.csv"));
+    let o = bin().arg("shear").args(SMALL).arg("--out").arg(&a).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--force"));
+    assert_eq!(ts, read(&a.join("timeseries.csv")), "refused run changed the directory");
+    // Corrupt checkpoint: flip a byte.
+    let ck = a.join("checkpoint.bin");
+    let mut bytes = read(&ck);
+    let k = bytes.len() / 2;
+    bytes[k] ^= 0x40;
+    std::fs::write(&ck, &bytes).unwrap();
+    let o = bin().arg("shear").arg("--resume").arg(&a).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("checksum"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    // Truncated checkpoint.
+    std::fs::write(&ck, &bytes[..bytes.len() / 3]).unwrap();
+    let o = bin().arg("shear").arg("--resume").arg(&a).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("corrupt or truncated"));
+    // Truncated time series below the checkpoint's length.
+    let b = root.join("b");
+    assert!(
+        bin()
+            .arg("shear")
+            .args(SMALL)
+            .args(["--checkpoint-every", "0.1"])
+            .arg("--out")
+            .arg(&b)
+            .status()
+            .unwrap()
+            .success()
+    );
+    let mut ckb = checkpoint::load(&b).unwrap();
+    ckb.finished = false;
+    checkpoint::save(&b, &ckb).unwrap();
+    std::fs::write(b.join("timeseries.csv"), b"time [t0]\n").unwrap();
+    let o = bin().arg("shear").arg("--resume").arg(&b).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("truncated"));
+    // An edited run.toml no longer matches its checkpoint.
+    let c = root.join("c");
+    assert!(bin().arg("shear").args(SMALL).arg("--out").arg(&c).status().unwrap().success());
+    let t = String::from_utf8(read(&c.join("run.toml"))).unwrap().replace("seed = 1", "seed = 2");
+    std::fs::write(c.join("run.toml"), t).unwrap();
+    let o = bin().arg("shear").arg("--resume").arg(&c).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("does not match"));
+}
+
+#[test]
+fn relax_fits_a_relaxation_time() {
+    let root = scratch("relax");
+    let d = root.join("r");
+    let st = bin()
+        .arg("relax")
+        .args([
+            "--n",
+            "64",
+            "--phi",
+            "0.55",
+            "--shear-rate",
+            "1e-2",
+            "--strain",
+            "0.2",
+            "--relax-time-max",
+            "1500",
+        ])
+        .args(["--sample-every", "20", "--quiet", "--fit-p-max", "1e-3", "--fit-p-min", "1e-7"])
+        .arg("--out")
+        .arg(&d)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let sum: serde_json::Value = serde_json::from_slice(&read(&d.join("summary.json"))).unwrap();
+    let r = &sum["relaxation"];
+    let tau = r["tau"]["mean"].as_f64().unwrap();
+    let err = r["tau"]["error"].as_f64().unwrap();
+    assert!(tau > 0.0 && err > 0.0 && err < tau, "tau = {tau} +- {err}");
+    assert!(r["points"].as_u64().unwrap() >= 10);
+    assert!(r["tau_diss"]["mean"].as_f64().unwrap() > 0.0);
+    // The relaxation rows have zero shear rate and the pressure fell by orders of magnitude.
+    let ts = String::from_utf8(read(&d.join("timeseries.csv"))).unwrap();
+    let rows: Vec<Vec<f64>> =
+        ts.lines().skip(1).map(|l| l.split(',').map(|x| x.parse().unwrap()).collect()).collect();
+    let last = rows.last().unwrap();
+    assert_eq!(last[2], 0.0);
+    let first_relax = rows.iter().find(|r| r[2] == 0.0).unwrap();
+    assert!(last[3] < 1e-2 * first_relax[3], "p went from {} to {}", first_relax[3], last[3]);
+}
+
+/// (arguments, expected fragment of the one-line message).
+const BAD: &[(&[&str], &str)] = &[
+    (&["--n", "1"], "n must be >= 2"),
+    (&["--n", "abc"], "invalid value 'abc'"),
+    (&["--phi", "0"], "phi must be in (0, 1)"),
+    (&["--phi", "1.2"], "phi must be in (0, 1)"),
+    (&["--phi", "nan"], "phi must be in (0, 1)"),
+    (&["--alpha", "0"], "alpha must be in [0.1, 10]"),
+    (&["--alpha", "20"], "alpha must be in [0.1, 10]"),
+    (&["--size-ratio", "0.5"], "size_ratio must be in [1, 10]"),
+    (&["--big-fraction", "1.5"], "big_fraction must be in [0, 1]"),
+    (&["--ke", "0"], "ke must be finite and > 0"),
+    (&["--kd=-1"], "kd must be finite and >= 0"),
+    (&["--dissipation", "foo"], "dissipation must be `cd` or `rd`"),
+    (&["--dynamics", "foo"], "dynamics must be `inertial` or `overdamped`"),
+    (&["--dynamics", "overdamped"], "overdamped needs dissipation = rd"),
+    (&["--shear-rate=-1"], "shear_rate must be finite and >= 0"),
+    (&["--strain=-1"], "strain must be finite and >= 0"),
+    (&["--strain", "1", "--steps", "10"], "either strain or steps"),
+    (&["--dt", "0"], "dt must be finite and > 0"),
+    (&["--dt", "0.5"], "is unstable"),
+    (&["--transient", "5"], "transient must be in [0, 0.2)"),
+    (&["--sample-every", "0"], "sample_every must be >= 1"),
+    (&["--checkpoint-every", "soon"], "checkpoint_every must be"),
+    (&["--checkpoint-every=-3m"], "checkpoint_every must be"),
+    (&["--backend", "gpu"], "backend must be one of"),
+    (&["--threads", "100000"], "threads must be in [0, 4096]"),
+    (&["--n", "8", "--alpha", "3"], "too small"),
+    (&["--seed=-4"], "--seed"),
+    (&["--bogus"], "unexpected argument"),
+    (&["--config", "/nonexistent/run.toml"], "cannot read /nonexistent/run.toml"),
+    (&["--resume", "/nonexistent/run"], "cannot read /nonexistent/run/run.toml"),
+];
+
+#[test]
+fn bad_inputs_exit_2_with_one_line_and_write_nothing() {
+    assert!(BAD.len() >= 25);
+    let root = scratch("bad");
+    for (k, (args, needle)) in BAD.iter().enumerate() {
+        let out = root.join(format!("out{k}"));
+        let o = bin().arg("shear").args(*args).arg("--out").arg(&out).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: exit code, stderr {err}");
+        assert!(err.contains(needle), "{args:?}: {err:?} lacks {needle:?}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{args:?}: not one line: {err}");
+        assert!(!err.contains("panicked"), "{args:?} panicked");
+        assert!(!out.exists(), "{args:?} created {}", out.display());
+    }
+    // TOML files: unknown keys, wrong types, syntax errors, relax-only checks.
+    let cases: &[(&str, &str, &str)] = &[
+        ("unknown.toml", "n = 64\nphii = 0.6\n", "unknown field `phii`"),
+        ("type.toml", "n = \"many\"\n", "invalid type"),
+        ("syntax.toml", "n = = 3\n", "syntax.toml (line 1)"),
+    ];
+    for (name, text, needle) in cases {
+        let f = root.join(name);
+        std::fs::write(&f, text).unwrap();
+        let out = root.join(format!("{name}.out"));
+        let o = bin().arg("shear").arg("--config").arg(&f).arg("--out").arg(&out).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{name}: {err}");
+        assert!(err.contains(needle), "{name}: {err:?} lacks {needle:?}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{name}: {err}");
+        assert!(!out.exists());
+    }
+    let out = root.join("relax.out");
+    let o = bin()
+        .args(["relax", "--fit-p-min", "1e-3", "--fit-p-max", "1e-4"])
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("fit_p_min (0.001) must be below fit_p_max")
+    );
+    assert!(!out.exists());
+}

@@ -1,0 +1,58 @@
+//! Contract: a run that goes non-finite or overlaps deeper than the model represents stops with
+//! a typed error naming the step and the particle(s), instead of continuing with garbage.
+
+use spherojam_core::force::{Model, SerialBackend};
+use spherojam_core::integrate::{DEFAULT_DT, Dynamics};
+use spherojam_core::neighbor::{DEFAULT_SKIN, NeighborList};
+use spherojam_core::setup::{Mixture, sheared_mixture};
+use spherojam_core::simulation::{MIN_MU, SimError, Simulation};
+use spherojam_core::{Real, Vec3};
+
+fn sim() -> Simulation {
+    let (sys, state) =
+        sheared_mixture(&Mixture::new(64, 0.6, 1.3), Model::default(), 1e-3, 3).unwrap();
+    Simulation::new(
+        sys,
+        state,
+        NeighborList::new(DEFAULT_SKIN),
+        Box::new(SerialBackend::new()),
+        DEFAULT_DT,
+        Dynamics::Inertial,
+    )
+    .unwrap()
+}
+
+#[test]
+fn non_finite_state_names_step_and_particle() {
+    let mut s = sim();
+    for _ in 0..5 {
+        s.step().unwrap();
+    }
+    // Poison one velocity: the first particle found non-finite is named.
+    s.state.vel[0] = Vec3::new(Real::NAN, 0.0, 0.0);
+    match s.step() {
+        Err(SimError::NonFinite { particle, step, .. }) => {
+            assert_eq!(step, 6);
+            assert_eq!(particle, 0);
+        }
+        other => panic!("expected NonFinite, got {other:?}"),
+    }
+}
+
+#[test]
+fn coincident_centres_stop_the_run() {
+    let mut s = sim();
+    s.step().unwrap();
+    let p = s.state.pos[5];
+    s.state.pos[9] = p + Vec3::new(1e-5, 0.0, 0.0);
+    match s.step() {
+        Err(SimError::DeepOverlap { i, j, mu, step }) => {
+            assert_eq!((i.min(j), i.max(j)), (5, 9));
+            assert!(mu < MIN_MU, "mu {mu}");
+            assert_eq!(step, 1);
+            let msg = SimError::DeepOverlap { i, j, mu, step }.to_string();
+            assert!(msg.contains("particles 5 and 9") && msg.contains("step 1"), "{msg}");
+        }
+        other => panic!("expected DeepOverlap, got {other:?}"),
+    }
+}
