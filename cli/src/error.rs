@@ -24,14 +24,18 @@ pub enum CliError {
     /// An input file is malformed or holds an invalid value.
     #[error("{0}")]
     Input(String),
+    /// Some runs of a sweep failed (each failure is recorded in its run directory).
+    #[error("{0}")]
+    Failed(String),
 }
 
 impl CliError {
-    /// Process exit code: 2 for bad input or unreadable files, 1 for failures writing output.
+    /// Process exit code: 2 for bad input or unreadable files, 1 for failures writing output or
+    /// failed runs.
     pub fn exit_code(&self) -> u8 {
         match self {
             CliError::Read { .. } | CliError::Input(_) => 2,
-            CliError::Write { .. } => 1,
+            CliError::Write { .. } | CliError::Failed(_) => 1,
         }
     }
 }

@@ -2,9 +2,11 @@
 //! output formats and commands. All physics comes from `spherojam-core`.
 
 pub mod checkpoint;
+pub mod collect;
 pub mod config;
 pub mod contact_cmd;
 pub mod error;
 pub mod run;
 pub mod summary;
+pub mod sweep;
 pub mod xyz;

@@ -1,7 +1,7 @@
 //! `spherojam`: the command-line front end. All physics comes from `spherojam-core`; this crate
 //! only parses arguments, reads and writes files and reports errors.
 
-use spherojam_cli::{config, contact_cmd, error, run};
+use spherojam_cli::{collect, config, contact_cmd, error, run, sweep};
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -26,6 +26,10 @@ enum Command {
     Relax(config::RunArgs),
     /// Configuration files.
     Config(ConfigArgs),
+    /// A grid of runs, locally or as a SLURM job array.
+    Sweep(sweep::SweepArgs),
+    /// One table row per finished run: parameters, summary means and errors.
+    Collect(collect::CollectArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -60,6 +64,8 @@ fn main() -> ExitCode {
         Command::Contact(args) => contact_cmd::run(&args),
         Command::Shear(args) => run::run(config::Protocol::Shear, &args),
         Command::Relax(args) => run::run(config::Protocol::Relax, &args),
+        Command::Sweep(args) => sweep::run(&args),
+        Command::Collect(args) => collect::run(&args),
         Command::Config(args) => {
             if args.print_default {
                 print!("{}", config::default_toml());

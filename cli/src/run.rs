@@ -165,16 +165,20 @@ pub fn run(protocol: Protocol, args: &RunArgs) -> Result<(), CliError> {
             let path = dir.join(RUN_TOML);
             let text = std::fs::read_to_string(&path)
                 .map_err(|source| CliError::Read { path: path.clone(), source })?;
+            let other = if protocol == Protocol::Shear { Protocol::Relax } else { Protocol::Shear };
+            if text.starts_with(&format!("# spherojam {} run", other.name())) {
+                return Err(CliError::Input(format!(
+                    "{} is a {} run: resume it with `spherojam {} --resume {}`",
+                    dir.display(),
+                    other.name(),
+                    other.name(),
+                    dir.display()
+                )));
+            }
             let cfg: RunConfig = parse_config(&text, &path.display().to_string())?;
             let mut res = cfg.validate(protocol)?;
             res.out = dir.clone();
-            let ck = checkpoint::load(dir)?;
-            if ck.config_toml != toml::to_string(&res.config).expect("config serialises") {
-                return Err(CliError::Input(format!(
-                    "{} does not match the configuration in its checkpoint: was run.toml edited? Restore it or rerun with --force",
-                    path.display()
-                )));
-            }
+            let ck = load_matching(&res, dir)?;
             (res, dir.clone(), Some(ck))
         }
         None => {
@@ -185,6 +189,43 @@ pub fn run(protocol: Protocol, args: &RunArgs) -> Result<(), CliError> {
         }
     };
     execute(&res, &dir, resume, args.quiet)
+}
+
+/// The newest checkpoint of `dir`, checked against the configuration.
+fn load_matching(res: &Resolved, dir: &Path) -> Result<Checkpoint, CliError> {
+    let ck = checkpoint::load(dir)?;
+    if ck.config_toml != toml::to_string(&res.config).expect("config serialises") {
+        return Err(CliError::Input(format!(
+            "{} does not match the configuration in its checkpoint: was run.toml edited? Restore it or rerun with --force",
+            dir.join(RUN_TOML).display()
+        )));
+    }
+    Ok(ck)
+}
+
+/// Runs one point of a sweep in `res.out`: resumes it from its checkpoint if it has one, else
+/// starts it afresh (replacing partial files of a run killed before its first checkpoint).
+pub fn run_point(res: &Resolved, quiet: bool) -> Result<(), CliError> {
+    let dir = &res.out;
+    let has_ck = dir.join(checkpoint::LATEST).exists() || dir.join(checkpoint::PREVIOUS).exists();
+    if has_ck && dir.join(RUN_TOML).exists() {
+        let ck = load_matching(res, dir)?;
+        execute(res, dir, Some(ck), quiet)
+    } else {
+        prepare_dir(dir, true)?;
+        execute(res, dir, None, quiet)
+    }
+}
+
+/// The state of a run directory, for manifests.
+pub fn run_state(dir: &Path) -> &'static str {
+    if dir.join(SUMMARY).exists() {
+        "done"
+    } else if dir.join(checkpoint::LATEST).exists() || dir.join(checkpoint::PREVIOUS).exists() {
+        "interrupted"
+    } else {
+        "pending"
+    }
 }
 
 fn prepare_dir(dir: &Path, force: bool) -> Result<(), CliError> {

@@ -1,0 +1,145 @@
+//! `spherojam collect SWEEP_DIR... -o table.csv`: one row per run directory with its
+//! parameters and every summary mean and error, for pandas and for the fits.
+
+use crate::config::{RunConfig, parse_config};
+use crate::error::CliError;
+use crate::run::{RUN_TOML, SUMMARY};
+use serde_json::Value;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// Arguments of `spherojam collect`.
+#[derive(Debug, clap::Args)]
+pub struct CollectArgs {
+    /// Sweep directories or run directories.
+    #[arg(required = true)]
+    pub dirs: Vec<PathBuf>,
+    /// Output table (default: standard output).
+    #[arg(short, long)]
+    pub output: Option<PathBuf>,
+}
+
+/// Steady-state quantities of `summary.json`, in table order.
+pub const QUANTITIES: [&str; 16] = [
+    "p",
+    "sigma",
+    "energy",
+    "z",
+    "z_nr",
+    "o_flow",
+    "o_gradient",
+    "o_vorticity",
+    "S2",
+    "eta_p",
+    "B_p",
+    "mu",
+    "p_el_over_p",
+    "p2_contacts",
+    "rotation_rate",
+    "samples",
+];
+
+/// Header of the table.
+pub fn header() -> String {
+    let mut h =
+        String::from("dir,protocol,n,phi,alpha,shear_rate,seed,ke,kd,dissipation,dynamics,dt");
+    for q in QUANTITIES.iter().take(QUANTITIES.len() - 1) {
+        let _ = write!(h, ",{q},{q}_err");
+    }
+    h.push_str(",samples,tau,tau_err,tau_diss,tau_diss_err");
+    h
+}
+
+fn run_dirs(root: &Path) -> Result<Vec<PathBuf>, CliError> {
+    if root.join(RUN_TOML).exists() {
+        return Ok(vec![root.to_path_buf()]);
+    }
+    let rd = std::fs::read_dir(root)
+        .map_err(|source| CliError::Read { path: root.to_path_buf(), source })?;
+    let mut out: Vec<PathBuf> =
+        rd.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.join(RUN_TOML).exists()).collect();
+    out.sort();
+    Ok(out)
+}
+
+fn num(v: &Value) -> String {
+    match v.as_f64() {
+        Some(x) => format!("{x:e}"),
+        None => "NaN".into(),
+    }
+}
+
+/// One row for a finished run directory (`None` if it has no summary yet).
+pub fn row(dir: &Path) -> Result<Option<String>, CliError> {
+    let sp = dir.join(SUMMARY);
+    if !sp.exists() {
+        return Ok(None);
+    }
+    let tp = dir.join(RUN_TOML);
+    let text = std::fs::read_to_string(&tp)
+        .map_err(|source| CliError::Read { path: tp.clone(), source })?;
+    let protocol = if text.starts_with("# spherojam relax run") { "relax" } else { "shear" };
+    let c: RunConfig = parse_config(&text, &tp.display().to_string())?;
+    let st = std::fs::read_to_string(&sp)
+        .map_err(|source| CliError::Read { path: sp.clone(), source })?;
+    let s: Value = serde_json::from_str(&st)
+        .map_err(|e| CliError::Input(format!("{}: corrupt summary ({e})", sp.display())))?;
+    let mut r = format!(
+        "{},{protocol},{},{},{},{},{},{},{},{},{},{}",
+        dir.display(),
+        c.n,
+        c.phi,
+        c.alpha,
+        c.shear_rate,
+        c.seed,
+        c.ke,
+        c.kd,
+        c.dissipation,
+        c.dynamics,
+        c.dt
+    );
+    let ss = &s["steady_state"];
+    for q in QUANTITIES.iter().take(QUANTITIES.len() - 1) {
+        let _ = write!(r, ",{},{}", num(&ss[q]["mean"]), num(&ss[q]["error"]));
+    }
+    let rel = &s["relaxation"];
+    let _ = write!(
+        r,
+        ",{},{},{},{},{}",
+        s["samples"].as_u64().unwrap_or(0),
+        num(&rel["tau"]["mean"]),
+        num(&rel["tau"]["error"]),
+        num(&rel["tau_diss"]["mean"]),
+        num(&rel["tau_diss"]["error"])
+    );
+    Ok(Some(r))
+}
+
+/// Runs the command.
+pub fn run(args: &CollectArgs) -> Result<(), CliError> {
+    let mut out = header() + "\n";
+    let mut rows = 0;
+    for d in &args.dirs {
+        for rd in run_dirs(d)? {
+            if let Some(r) = row(&rd)? {
+                out.push_str(&r);
+                out.push('\n');
+                rows += 1;
+            }
+        }
+    }
+    if rows == 0 {
+        return Err(CliError::Input(
+            "no finished runs (with summary.json) in the given directories".into(),
+        ));
+    }
+    match &args.output {
+        Some(p) => {
+            std::fs::write(p, out).map_err(|source| CliError::Write { path: p.clone(), source })
+        }
+        None => {
+            print!("{out}");
+            Ok(())
+        }
+    }
+}

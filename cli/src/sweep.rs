@@ -1,0 +1,430 @@
+//! `spherojam sweep SPEC.toml`: a grid of runs, locally (`--jobs`) or as a SLURM job array
+//! (`--emit-slurm`, `--task K`), one run directory per point and a `manifest.csv`.
+//!
+//! Spec file:
+//! ```toml
+//! protocol = "shear"          # or "relax"
+//! dir = "phi-scan"            # sweep directory, relative to the spec file [<stem>.sweep]
+//! [grid]                      # each a list, a single value, {start, stop, num} or
+//! phi = [0.60, 0.62, 0.64]    # {log_start, log_stop, num} (inclusive ends)
+//! shear_rate = { log_start = 1e-5, log_stop = 1e-3, num = 3 }
+//! alpha = [1.3]
+//! n = [64]
+//! seed = [1, 2]
+//! [run]                       # any key of a run configuration, for every point
+//! strain = 2.0
+//! ```
+//! Points are the Cartesian product in the order alpha, n, phi, shear_rate, seed (the last
+//! varies fastest); point `k` lives in `DIR/pKKKK_...`. Rerunning skips finished points and
+//! resumes interrupted ones from their checkpoints; SLURM tasks share nothing but the sweep
+//! directory and write only their own run directories (the manifest is written by local
+//! sweeps and by `spherojam sweep SPEC --status`).
+
+use crate::config::{Protocol, Resolved, RunConfig, parse_config};
+use crate::error::CliError;
+use crate::run::{run_point, run_state};
+use serde::Deserialize;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::mpsc;
+
+/// Arguments of `spherojam sweep`.
+#[derive(Debug, clap::Args)]
+pub struct SweepArgs {
+    /// Sweep specification (TOML).
+    pub spec: PathBuf,
+    /// Runs at once (local mode) [1].
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Run only point K (0-based; `slurm` reads SLURM_ARRAY_TASK_ID).
+    #[arg(long, value_name = "K")]
+    pub task: Option<String>,
+    /// Print a SLURM job-array script for this sweep and exit.
+    #[arg(long = "emit-slurm")]
+    pub emit_slurm: bool,
+    /// Only write the manifest (states of all points) and exit.
+    #[arg(long)]
+    pub status: bool,
+    /// No progress output.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Spec {
+    protocol: Option<String>,
+    dir: Option<String>,
+    jobs: Option<usize>,
+    grid: toml::Table,
+    run: Option<toml::Table>,
+}
+
+/// One point of the grid.
+#[derive(Clone, Debug)]
+pub struct Point {
+    /// Index in the grid.
+    pub index: usize,
+    /// Run directory.
+    pub dir: PathBuf,
+    /// Validated run.
+    pub res: Resolved,
+}
+
+/// A parsed sweep.
+#[derive(Debug)]
+pub struct Sweep {
+    /// Protocol of every point.
+    pub protocol: Protocol,
+    /// Sweep directory.
+    pub dir: PathBuf,
+    /// Points in grid order.
+    pub points: Vec<Point>,
+    /// Default number of simultaneous runs.
+    pub jobs: usize,
+}
+
+const AXES: [&str; 5] = ["alpha", "n", "phi", "shear_rate", "seed"];
+
+fn axis_values(key: &str, v: &toml::Value, origin: &str) -> Result<Vec<f64>, CliError> {
+    let bad = |why: &str| CliError::Input(format!("{origin}: grid.{key}: {why}"));
+    let num = |x: &toml::Value| x.as_float().or_else(|| x.as_integer().map(|i| i as f64));
+    match v {
+        toml::Value::Array(a) => {
+            let vals: Option<Vec<f64>> = a.iter().map(num).collect();
+            let vals = vals.ok_or_else(|| bad("every entry must be a number"))?;
+            if vals.is_empty() {
+                return Err(bad("the list is empty"));
+            }
+            Ok(vals)
+        }
+        toml::Value::Table(t) => {
+            let get = |k: &str| t.get(k).and_then(num);
+            let n = t
+                .get("num")
+                .and_then(|x| x.as_integer())
+                .ok_or_else(|| bad("a range needs `num` (an integer >= 1)"))?;
+            if n < 1 {
+                return Err(bad("`num` must be >= 1"));
+            }
+            let n = n as usize;
+            // Interior values rounded to 12 significant digits, ends exact: 1e-3..1e-2 in
+            // three steps gives 0.001, 0.00316227766017, 0.01.
+            let round12 = |x: f64| format!("{x:.11e}").parse::<f64>().unwrap_or(x);
+            let spaced = |a: f64, b: f64, f: &dyn Fn(f64) -> f64| -> Vec<f64> {
+                (0..n)
+                    .map(|i| match i {
+                        0 => a,
+                        _ if i == n - 1 => b,
+                        _ => round12(f(i as f64 / (n - 1) as f64)),
+                    })
+                    .collect()
+            };
+            if let (Some(a), Some(b)) = (get("start"), get("stop")) {
+                Ok(spaced(a, b, &|t| a + (b - a) * t))
+            } else if let (Some(a), Some(b)) = (get("log_start"), get("log_stop")) {
+                if a <= 0.0 || b <= 0.0 {
+                    return Err(bad("log_start and log_stop must be > 0"));
+                }
+                Ok(spaced(a, b, &|t| a * (b / a).powf(t)))
+            } else {
+                Err(bad("a range is {start, stop, num} or {log_start, log_stop, num}"))
+            }
+        }
+        other => {
+            num(other).map(|x| vec![x]).ok_or_else(|| bad("must be a number, a list or a range"))
+        }
+    }
+}
+
+fn fmt_num(x: f64) -> String {
+    let s = format!("{x}");
+    if s.len() <= 8 { s } else { format!("{x:.3e}") }
+}
+
+impl Sweep {
+    /// Reads and validates a spec and every point of it (nothing is run or written).
+    pub fn load(spec_path: &Path) -> Result<Sweep, CliError> {
+        let origin = spec_path.display().to_string();
+        let text = std::fs::read_to_string(spec_path)
+            .map_err(|source| CliError::Read { path: spec_path.to_path_buf(), source })?;
+        let spec: Spec = toml::from_str(&text).map_err(|e| {
+            CliError::Input(format!("{origin}: {}", e.message().replace('\n', " ")))
+        })?;
+        let protocol = match spec.protocol.as_deref().unwrap_or("shear") {
+            "shear" => Protocol::Shear,
+            "relax" => Protocol::Relax,
+            p => {
+                return Err(CliError::Input(format!(
+                    "{origin}: protocol must be `shear` or `relax`, got {p}"
+                )));
+            }
+        };
+        let base_dir = spec_path.parent().map(Path::to_path_buf).unwrap_or_default();
+        let stem = spec_path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "sweep".into());
+        let dir = base_dir.join(spec.dir.clone().unwrap_or(format!("{stem}.sweep")));
+        let base_text = spec
+            .run
+            .as_ref()
+            .map(|t| toml::to_string(t).expect("table serialises"))
+            .unwrap_or_default();
+        let base: RunConfig = parse_config(&base_text, &format!("{origin} [run]"))?;
+        for k in spec.grid.keys() {
+            if !AXES.contains(&k.as_str()) {
+                return Err(CliError::Input(format!(
+                    "{origin}: unknown grid key `{k}` (allowed: {})",
+                    AXES.join(", ")
+                )));
+            }
+        }
+        let axis = |k: &str, default: f64| -> Result<Vec<f64>, CliError> {
+            match spec.grid.get(k) {
+                Some(v) => axis_values(k, v, &origin),
+                None => Ok(vec![default]),
+            }
+        };
+        let alphas = axis("alpha", base.alpha)?;
+        let ns = axis("n", base.n as f64)?;
+        let phis = axis("phi", base.phi)?;
+        let rates = axis("shear_rate", base.shear_rate)?;
+        let seeds = axis("seed", base.seed as f64)?;
+        for (k, vals) in [("n", &ns), ("seed", &seeds)] {
+            if vals.iter().any(|x| x.fract() != 0.0 || *x < 0.0) {
+                return Err(CliError::Input(format!(
+                    "{origin}: grid.{k} must hold non-negative integers"
+                )));
+            }
+        }
+        let mut points = Vec::new();
+        for &alpha in &alphas {
+            for &n in &ns {
+                for &phi in &phis {
+                    for &rate in &rates {
+                        for &seed in &seeds {
+                            let index = points.len();
+                            let name = format!(
+                                "p{index:04}_n{}_a{}_phi{}_g{}_s{}",
+                                n as u64,
+                                fmt_num(alpha),
+                                fmt_num(phi),
+                                fmt_num(rate),
+                                seed as u64
+                            );
+                            let pdir = dir.join(&name);
+                            let cfg = RunConfig {
+                                alpha,
+                                n: n as usize,
+                                phi,
+                                shear_rate: rate,
+                                seed: seed as u64,
+                                out: pdir.display().to_string(),
+                                ..base.clone()
+                            };
+                            let res = cfg.validate(protocol).map_err(|e| {
+                                CliError::Input(format!("{origin}: point {index} ({name}): {e}"))
+                            })?;
+                            points.push(Point { index, dir: pdir, res });
+                        }
+                    }
+                }
+            }
+        }
+        Ok(Sweep { protocol, dir, points, jobs: spec.jobs.unwrap_or(1).max(1) })
+    }
+
+    /// Writes `manifest.csv` (atomically) with each point's parameters, directory and state.
+    pub fn write_manifest(
+        &self,
+        running: &[usize],
+        failed: &[(usize, String)],
+    ) -> Result<(), CliError> {
+        let mut out = String::from("index,dir,protocol,n,phi,alpha,shear_rate,seed,state,error\n");
+        for p in &self.points {
+            let c = &p.res.config;
+            let err_file = p.dir.join("error.txt");
+            let (state, err) = if running.contains(&p.index) {
+                ("running", String::new())
+            } else if let Some((_, e)) = failed.iter().find(|(i, _)| *i == p.index) {
+                ("failed", e.clone())
+            } else if run_state(&p.dir) != "done" && err_file.exists() {
+                (
+                    "failed",
+                    std::fs::read_to_string(&err_file).unwrap_or_default().trim().to_string(),
+                )
+            } else {
+                (run_state(&p.dir), String::new())
+            };
+            let name =
+                p.dir.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+            let _ = writeln!(
+                out,
+                "{},{},{},{},{},{},{},{},{},\"{}\"",
+                p.index,
+                name,
+                self.protocol.name(),
+                c.n,
+                c.phi,
+                c.alpha,
+                c.shear_rate,
+                c.seed,
+                state,
+                err.replace('"', "'")
+            );
+        }
+        std::fs::create_dir_all(&self.dir)
+            .map_err(|source| CliError::Write { path: self.dir.clone(), source })?;
+        crate::checkpoint::write_atomic(&self.dir, "manifest.csv", out.as_bytes())
+    }
+}
+
+/// Runs one point, recording a failure in its directory.
+fn run_one(p: &Point) -> Result<(), String> {
+    let err_file = p.dir.join("error.txt");
+    let _ = std::fs::remove_file(&err_file);
+    match run_point(&p.res, true) {
+        Ok(()) => Ok(()),
+        Err(e) => {
+            let msg = e.to_string();
+            let _ = std::fs::create_dir_all(&p.dir);
+            let _ = std::fs::write(&err_file, format!("{msg}\n"));
+            Err(msg)
+        }
+    }
+}
+
+fn slurm_script(sweep: &Sweep, spec: &Path) -> Result<String, CliError> {
+    let exe = std::env::current_exe()
+        .map_err(|source| CliError::Read { path: "spherojam executable".into(), source })?;
+    let spec = std::fs::canonicalize(spec)
+        .map_err(|source| CliError::Read { path: spec.to_path_buf(), source })?;
+    let dir = std::path::absolute(&sweep.dir).unwrap_or(sweep.dir.clone());
+    Ok(format!(
+        "#!/bin/bash\n# SLURM job array for the spherojam sweep {spec}: {n} points, task k runs point k.\n#SBATCH --job-name=spherojam-sweep\n#SBATCH --array=0-{last}\n#SBATCH --cpus-per-task=1\n#SBATCH --output={dir}/slurm-%A_%a.out\nset -euo pipefail\nmkdir -p '{dir}'\nexec '{exe}' sweep '{spec}' --task \"${{SLURM_ARRAY_TASK_ID}}\" --quiet\n",
+        spec = spec.display(),
+        n = sweep.points.len(),
+        last = sweep.points.len().saturating_sub(1),
+        dir = dir.display(),
+        exe = exe.display(),
+    ))
+}
+
+/// Runs the command.
+pub fn run(args: &SweepArgs) -> Result<(), CliError> {
+    let sweep = Sweep::load(&args.spec)?;
+    if args.emit_slurm {
+        print!("{}", slurm_script(&sweep, &args.spec)?);
+        return Ok(());
+    }
+    if args.status {
+        return sweep.write_manifest(&[], &[]);
+    }
+    let task = match (&args.task, std::env::var("SLURM_ARRAY_TASK_ID")) {
+        (Some(t), env) => {
+            let t = if t == "slurm" {
+                env.map_err(|_| {
+                    CliError::Input("--task slurm needs SLURM_ARRAY_TASK_ID to be set".into())
+                })?
+            } else {
+                t.clone()
+            };
+            Some(t)
+        }
+        (None, Ok(env)) => {
+            if !args.quiet {
+                eprintln!("spherojam sweep: SLURM_ARRAY_TASK_ID = {env}: running that point only");
+            }
+            Some(env)
+        }
+        (None, Err(_)) => None,
+    };
+    if let Some(t) = task {
+        let k: usize = t
+            .trim()
+            .parse()
+            .map_err(|_| CliError::Input(format!("--task must be a point index, got {t}")))?;
+        let p = sweep.points.get(k).ok_or_else(|| {
+            CliError::Input(format!(
+                "--task {k} is out of range: the sweep has {} points (0..{})",
+                sweep.points.len(),
+                sweep.points.len().saturating_sub(1)
+            ))
+        })?;
+        if run_state(&p.dir) == "done" {
+            return Ok(());
+        }
+        return run_one(p).map_err(|e| CliError::Failed(format!("point {k}: {e}")));
+    }
+    let jobs = args.jobs.unwrap_or(sweep.jobs).max(1);
+    let todo: Vec<usize> =
+        sweep.points.iter().filter(|p| run_state(&p.dir) != "done").map(|p| p.index).collect();
+    if !args.quiet {
+        eprintln!(
+            "spherojam sweep: {} points, {} done, {} to run with {jobs} at once, in {}",
+            sweep.points.len(),
+            sweep.points.len() - todo.len(),
+            todo.len(),
+            sweep.dir.display()
+        );
+    }
+    sweep.write_manifest(&[], &[])?;
+    if todo.is_empty() {
+        return Ok(());
+    }
+    let next = AtomicUsize::new(0);
+    let (tx, rx) = mpsc::channel::<(usize, bool, Result<(), String>)>();
+    let mut failed: Vec<(usize, String)> = Vec::new();
+    std::thread::scope(|s| {
+        for _ in 0..jobs.min(todo.len()) {
+            let tx = tx.clone();
+            let (next, todo, sweep) = (&next, &todo, &sweep);
+            s.spawn(move || {
+                loop {
+                    let k = next.fetch_add(1, Ordering::SeqCst);
+                    let Some(&idx) = todo.get(k) else { break };
+                    let _ = tx.send((idx, true, Ok(())));
+                    let r = run_one(&sweep.points[idx]);
+                    let _ = tx.send((idx, false, r));
+                }
+            });
+        }
+        drop(tx);
+        let mut running: Vec<usize> = Vec::new();
+        let mut finished = 0;
+        for (idx, started, r) in rx {
+            if started {
+                running.push(idx);
+            } else {
+                running.retain(|&i| i != idx);
+                finished += 1;
+                if let Err(e) = &r {
+                    failed.push((idx, e.clone()));
+                }
+                if !args.quiet {
+                    let what = match &r {
+                        Ok(()) => "done".to_string(),
+                        Err(e) => format!("FAILED: {e}"),
+                    };
+                    eprintln!("spherojam sweep: [{finished}/{}] point {idx} {what}", todo.len());
+                }
+            }
+            let _ = sweep.write_manifest(&running, &failed);
+        }
+    });
+    sweep.write_manifest(&[], &failed)?;
+    if failed.is_empty() {
+        Ok(())
+    } else {
+        Err(CliError::Failed(format!(
+            "{} of {} points failed (see manifest.csv in {}): first, point {}: {}",
+            failed.len(),
+            todo.len(),
+            sweep.dir.display(),
+            failed[0].0,
+            failed[0].1
+        )))
+    }
+}

@@ -1,0 +1,167 @@
+//! Contracts of `spherojam sweep` and `spherojam collect`:
+//! * a sweep of tiny runs, run twice, does nothing the second time (same manifest, same files);
+//! * a sweep killed mid-way and rerun completes with the same table as an uninterrupted one;
+//! * the emitted SLURM script runs each point when `SLURM_ARRAY_TASK_ID` is set by hand, and
+//!   gives the same table;
+//! * bad specs are one-line errors with exit code 2 that write nothing.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+fn bin() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_spherojam"));
+    c.stdin(Stdio::null());
+    c
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir =
+        std::env::temp_dir().join(format!("spherojam-sweep-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+const SPEC: &str = r#"
+protocol = "shear"
+dir = "s.sweep"
+[grid]
+phi = [0.58, 0.62]
+shear_rate = { log_start = 2e-3, log_stop = 8e-3, num = 3 }
+n = [64]
+[run]
+steps = 400
+transient = 0.0
+sample_every = 5
+checkpoint_every = "0.1"
+"#;
+
+fn write_spec(dir: &Path, text: &str) -> PathBuf {
+    let p = dir.join("s.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// The collected table with run directories reduced to their names.
+fn table(sweep: &Path) -> String {
+    let o = bin().arg("collect").arg(sweep).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let prefix = format!("{}/", sweep.display());
+    String::from_utf8(o.stdout).unwrap().replace(&prefix, "")
+}
+
+fn snapshot(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.push((p.clone(), std::fs::read(&p).unwrap()));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn second_run_does_nothing_and_slurm_tasks_match() {
+    let root = scratch("twice");
+    let spec = write_spec(&root, SPEC);
+    assert!(
+        bin().arg("sweep").arg(&spec).args(["--jobs", "2", "--quiet"]).status().unwrap().success()
+    );
+    let sweep = root.join("s.sweep");
+    let manifest = std::fs::read_to_string(sweep.join("manifest.csv")).unwrap();
+    assert_eq!(manifest.lines().count(), 7, "{manifest}");
+    assert!(manifest.lines().skip(1).all(|l| l.contains(",done,")), "{manifest}");
+    assert!(manifest.contains("0.004,"), "interior log point rounded: {manifest}");
+    let before = snapshot(&sweep);
+    let o = bin().arg("sweep").arg(&spec).output().unwrap();
+    assert!(o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("6 done, 0 to run"));
+    assert!(before == snapshot(&sweep), "a second run changed files");
+    let local = table(&sweep);
+    assert_eq!(local.lines().count(), 7);
+
+    // The SLURM script, each task by hand.
+    let o = bin().arg("sweep").arg(&spec).arg("--emit-slurm").output().unwrap();
+    let script = String::from_utf8(o.stdout).unwrap();
+    assert!(script.contains("#SBATCH --array=0-5"), "{script}");
+    std::fs::remove_dir_all(&sweep).unwrap();
+    let sh = root.join("job.sh");
+    std::fs::write(&sh, &script).unwrap();
+    for k in 0..6 {
+        let st = Command::new("bash")
+            .arg(&sh)
+            .env("SLURM_ARRAY_TASK_ID", k.to_string())
+            .status()
+            .unwrap();
+        assert!(st.success(), "task {k}");
+        assert!(!sweep.join("manifest.csv").exists(), "tasks must not write the shared manifest");
+    }
+    assert_eq!(table(&sweep), local, "SLURM tasks give the same table");
+    let st = Command::new("bash")
+        .arg(&sh)
+        .env("SLURM_ARRAY_TASK_ID", "6")
+        .stderr(Stdio::null())
+        .status()
+        .unwrap();
+    assert_eq!(st.code(), Some(2), "task out of range");
+}
+
+#[test]
+fn killed_sweep_reruns_to_the_same_table() {
+    let root = scratch("kill");
+    let long = SPEC.replace("steps = 400", "steps = 3000");
+    let spec = write_spec(&root, &long);
+    let reference_root = scratch("kill-ref");
+    let ref_spec = write_spec(&reference_root, &long);
+    assert!(bin().arg("sweep").arg(&ref_spec).arg("--quiet").status().unwrap().success());
+    let reference = table(&reference_root.join("s.sweep"));
+    let mut kills = 0;
+    for delay in [150u64, 400, 250, 600, 350, 900] {
+        let mut child =
+            bin().arg("sweep").arg(&spec).args(["--jobs", "2", "--quiet"]).spawn().unwrap();
+        std::thread::sleep(Duration::from_millis(delay));
+        if child.try_wait().unwrap().is_none() {
+            child.kill().unwrap();
+            child.wait().unwrap();
+            kills += 1;
+        } else {
+            break;
+        }
+    }
+    assert!(kills >= 2, "only {kills} kills landed");
+    assert!(bin().arg("sweep").arg(&spec).arg("--quiet").status().unwrap().success());
+    assert_eq!(table(&root.join("s.sweep")), reference);
+}
+
+#[test]
+fn bad_specs_are_refused_before_anything_runs() {
+    let root = scratch("bad");
+    let cases = [
+        (SPEC.replace("n = [64]", "m = [64]"), "unknown grid key `m`"),
+        (
+            SPEC.replace("protocol = \"shear\"", "protocol = \"stir\""),
+            "protocol must be `shear` or `relax`",
+        ),
+        (SPEC.replace("[0.58, 0.62]", "[0.58, 1.2]"), "phi must be in (0, 1)"),
+        (SPEC.replace("steps = 400", "stepz = 400"), "unknown field `stepz`"),
+        (SPEC.replace("num = 3", "num = 0"), "`num` must be >= 1"),
+        (SPEC.replace("n = [64]", "n = [64.5]"), "grid.n must hold non-negative integers"),
+    ];
+    for (text, needle) in cases {
+        let spec = write_spec(&root, &text);
+        let o = bin().arg("sweep").arg(&spec).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{needle}: {err}");
+        assert!(err.contains(needle), "{err:?} lacks {needle:?}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+        assert!(!root.join("s.sweep").exists(), "{needle}: wrote the sweep directory");
+    }
+}
