@@ -317,6 +317,18 @@ pub trait ForceBackend: core::fmt::Debug {
         list: &mut NeighborList,
         out: &mut ForceOutput,
     ) -> ForceTotals;
+
+    /// Rebuilds the neighbour list (the serial build by default; a parallel backend may
+    /// split the per-particle searches, but must produce the same list).
+    fn rebuild_list(
+        &mut self,
+        list: &mut NeighborList,
+        state: &State,
+        table: &SpeciesTable,
+        boxx: &LeesEdwards,
+    ) {
+        list.build(state, table, boxx);
+    }
 }
 
 /// The serial reference backend: every other backend must reproduce it.

@@ -113,6 +113,8 @@ impl NeighborList {
         self.pairs = s.pairs;
         self.ref_pos = s.ref_pos;
         self.ref_strain = s.ref_strain;
+        // A new pair set: caches keyed on the build count (backends' incidence lists) expire.
+        self.builds += 1;
     }
 
     /// Number of builds so far.
@@ -161,6 +163,22 @@ impl NeighborList {
 
     /// Builds the list from scratch in `O(N)`, carrying the `lambda` of pairs already listed.
     pub fn build(&mut self, state: &State, table: &SpeciesTable, boxx: &LeesEdwards) {
+        let grid = self.grid(state, table, boxx);
+        let mut pairs = core::mem::take(&mut self.old);
+        pairs.clear();
+        let mut scratch = core::mem::take(&mut self.scratch);
+        for i in 0..state.len() {
+            grid.partners(i, state, boxx, &mut scratch, &mut pairs);
+        }
+        self.scratch = scratch;
+        self.recycle(grid);
+        self.finish(pairs, state, boxx);
+    }
+
+    /// First phase of a build: sorts the particles into a cell grid. The pairs of each
+    /// particle can then be found independently ([`CellGrid::partners`], for parallel
+    /// builds); [`NeighborList::finish`] installs them.
+    pub fn grid(&mut self, state: &State, table: &SpeciesTable, boxx: &LeesEdwards) -> CellGrid {
         let n = state.len();
         let l = boxx.lengths;
         let rc_max = self.max_cutoff(table);
@@ -175,97 +193,141 @@ impl NeighborList {
             dims[0] = 1;
         }
         let width = Vec3::new(l.x / dims[0] as Real, l.y / dims[1] as Real, l.z / dims[2] as Real);
-        let cell_index = |c: [usize; 3]| (c[2] * dims[1] + c[1]) * dims[0] + c[0];
-        let coord = |x: Real, k: usize| -> usize {
-            let c = floor(x / width[k]) as isize;
-            c.rem_euclid(dims[k] as isize) as usize
+        let mut grid = CellGrid {
+            dims,
+            width,
+            cell_start: core::mem::take(&mut self.cell_start),
+            cell_items: core::mem::take(&mut self.cell_items),
+            bounds,
+            skin: self.skin,
+            offset: boxx.offset(),
         };
         let n_cells = dims[0] * dims[1] * dims[2];
         // Counting sort of particles into cells (stable: increasing index within a cell).
         self.cell_of.clear();
-        self.cell_start.clear();
-        self.cell_start.resize(n_cells + 1, 0);
+        grid.cell_start.clear();
+        grid.cell_start.resize(n_cells + 1, 0);
         for p in &state.pos {
-            let c = cell_index([coord(p.x, 0), coord(p.y, 1), coord(p.z, 2)]) as u32;
+            let c = grid.cell_index([grid.coord(p.x, 0), grid.coord(p.y, 1), grid.coord(p.z, 2)])
+                as u32;
             self.cell_of.push(c);
-            self.cell_start[c as usize + 1] += 1;
+            grid.cell_start[c as usize + 1] += 1;
         }
         for c in 0..n_cells {
-            self.cell_start[c + 1] += self.cell_start[c];
+            grid.cell_start[c + 1] += grid.cell_start[c];
         }
-        self.cell_items.clear();
-        self.cell_items.resize(n, 0);
-        let mut fill = self.cell_start.clone();
+        grid.cell_items.clear();
+        grid.cell_items.resize(n, 0);
+        let mut fill = grid.cell_start.clone();
         for (i, &c) in self.cell_of.iter().enumerate() {
-            self.cell_items[fill[c as usize] as usize] = i as u32;
+            grid.cell_items[fill[c as usize] as usize] = i as u32;
             fill[c as usize] += 1;
         }
-        core::mem::swap(&mut self.old, &mut self.pairs);
-        self.pairs.clear();
-        let span = |k: usize| -> &[isize] { if dims[k] >= 3 { &[-1, 0, 1] } else { &[0] } };
-        let offset = boxx.offset();
-        for i in 0..n {
-            let p = state.pos[i];
-            let bi = bounds[state.species[i] as usize];
-            let (cy, cz) = (coord(p.y, 1) as isize, coord(p.z, 2) as isize);
-            self.scratch.clear();
-            for &dy in span(1) {
-                let row = cy + dy;
-                // A row across the top (bottom) boundary holds images shifted by +offset
-                // (-offset): search around x - offset (x + offset).
-                let xs = if row >= dims[1] as isize {
-                    p.x - offset
-                } else if row < 0 {
-                    p.x + offset
-                } else {
-                    p.x
-                };
-                let cx = floor(xs / width.x) as isize;
-                let row = row.rem_euclid(dims[1] as isize) as usize;
-                for &dz in span(2) {
-                    let layer = (cz + dz).rem_euclid(dims[2] as isize) as usize;
-                    for &dx in span(0) {
-                        let col = if dims[0] == 1 {
-                            0
-                        } else {
-                            (cx + dx).rem_euclid(dims[0] as isize) as usize
-                        };
-                        let c = cell_index([col, row, layer]);
-                        let items = &self.cell_items
-                            [self.cell_start[c] as usize..self.cell_start[c + 1] as usize];
-                        self.scratch.extend(items.iter().copied().filter(|&j| j as usize > i));
-                    }
-                }
-            }
-            self.scratch.sort_unstable();
-            self.scratch.dedup();
-            for &j in &self.scratch {
-                let (d, _) = boxx.minimum_image(&(state.pos[j as usize] - p));
-                let rc = bi + bounds[state.species[j as usize] as usize] + self.skin;
-                if d.norm_squared() < rc * rc {
-                    self.pairs.push(PairEntry {
-                        i: i as u32,
-                        j,
-                        lambda: Real::NAN,
-                        mu: Real::INFINITY,
-                    });
-                }
-            }
-        }
-        // Carry per-pair state over from the previous list (both sorted by (i, j)).
+        grid
+    }
+
+    /// Last phase of a build: installs `pairs` (sorted by `(i, j)`), carries per-pair state
+    /// over from the previous list, and records the reference positions and strain.
+    pub fn finish(&mut self, mut pairs: Vec<PairEntry>, state: &State, boxx: &LeesEdwards) {
         let mut k = 0;
-        for e in self.pairs.iter_mut() {
-            while k < self.old.len() && (self.old[k].i, self.old[k].j) < (e.i, e.j) {
+        for e in pairs.iter_mut() {
+            while k < self.pairs.len() && (self.pairs[k].i, self.pairs[k].j) < (e.i, e.j) {
                 k += 1;
             }
-            if k < self.old.len() && (self.old[k].i, self.old[k].j) == (e.i, e.j) {
-                e.lambda = self.old[k].lambda;
-                e.mu = self.old[k].mu;
+            if k < self.pairs.len() && (self.pairs[k].i, self.pairs[k].j) == (e.i, e.j) {
+                e.lambda = self.pairs[k].lambda;
+                e.mu = self.pairs[k].mu;
             }
         }
+        self.old = core::mem::replace(&mut self.pairs, pairs);
         self.ref_pos.clear();
         self.ref_pos.extend_from_slice(&state.pos);
         self.ref_strain = boxx.strain();
         self.builds += 1;
+    }
+
+    /// Returns a grid's buffers for reuse by the next build.
+    pub fn recycle(&mut self, grid: CellGrid) {
+        self.cell_start = grid.cell_start;
+        self.cell_items = grid.cell_items;
+    }
+}
+
+/// Particles sorted into cells, for finding each particle's partners.
+#[derive(Clone, Debug)]
+pub struct CellGrid {
+    dims: [usize; 3],
+    width: Vec3,
+    cell_start: Vec<u32>,
+    cell_items: Vec<u32>,
+    bounds: Vec<Real>,
+    skin: Real,
+    offset: Real,
+}
+
+impl CellGrid {
+    #[inline]
+    fn cell_index(&self, c: [usize; 3]) -> usize {
+        (c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]
+    }
+
+    #[inline]
+    fn coord(&self, x: Real, k: usize) -> usize {
+        let c = floor(x / self.width[k]) as isize;
+        c.rem_euclid(self.dims[k] as isize) as usize
+    }
+
+    /// Appends to `out` the pairs `(i, j)`, `j > i`, within the cutoff, in increasing `j`.
+    pub fn partners(
+        &self,
+        i: usize,
+        state: &State,
+        boxx: &LeesEdwards,
+        scratch: &mut Vec<u32>,
+        out: &mut Vec<PairEntry>,
+    ) {
+        let dims = self.dims;
+        let span = |k: usize| -> &[isize] { if dims[k] >= 3 { &[-1, 0, 1] } else { &[0] } };
+        let p = state.pos[i];
+        let bi = self.bounds[state.species[i] as usize];
+        let (cy, cz) = (self.coord(p.y, 1) as isize, self.coord(p.z, 2) as isize);
+        scratch.clear();
+        for &dy in span(1) {
+            let row = cy + dy;
+            // A row across the top (bottom) boundary holds images shifted by +offset
+            // (-offset): search around x - offset (x + offset).
+            let xs = if row >= dims[1] as isize {
+                p.x - self.offset
+            } else if row < 0 {
+                p.x + self.offset
+            } else {
+                p.x
+            };
+            let cx = floor(xs / self.width.x) as isize;
+            let row = row.rem_euclid(dims[1] as isize) as usize;
+            for &dz in span(2) {
+                let layer = (cz + dz).rem_euclid(dims[2] as isize) as usize;
+                for &dx in span(0) {
+                    let col = if dims[0] == 1 {
+                        0
+                    } else {
+                        (cx + dx).rem_euclid(dims[0] as isize) as usize
+                    };
+                    let c = self.cell_index([col, row, layer]);
+                    let items = &self.cell_items
+                        [self.cell_start[c] as usize..self.cell_start[c + 1] as usize];
+                    scratch.extend(items.iter().copied().filter(|&j| j as usize > i));
+                }
+            }
+        }
+        scratch.sort_unstable();
+        scratch.dedup();
+        for &j in scratch.iter() {
+            let (d, _) = boxx.minimum_image(&(state.pos[j as usize] - p));
+            let rc = bi + self.bounds[state.species[j as usize] as usize] + self.skin;
+            if d.norm_squared() < rc * rc {
+                out.push(PairEntry { i: i as u32, j, lambda: Real::NAN, mu: Real::INFINITY });
+            }
+        }
     }
 }

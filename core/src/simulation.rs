@@ -105,7 +105,9 @@ fn evaluate(
     out: &mut ForceOutput,
     dynamics: Dynamics,
 ) -> ForceTotals {
-    list.update(state, &sys.species, &sys.boxx);
+    if list.needs_rebuild(state, &sys.boxx) {
+        backend.rebuild_list(list, state, &sys.species, &sys.boxx);
+    }
     let totals = backend.compute(sys, state, list, out);
     if dynamics == Dynamics::Inertial {
         add_reservoir_drag(sys, state, out);
@@ -230,6 +232,12 @@ impl Simulation {
     /// Replaces the backend (takes effect at the next force evaluation).
     pub fn set_backend(&mut self, backend: Box<dyn ForceBackend>) {
         self.backend = backend;
+        self.forces_valid = false;
+    }
+
+    /// Forgets the forces of the current state, so the next use re-evaluates them (for timing
+    /// backends; the results are the same).
+    pub fn invalidate_forces(&mut self) {
         self.forces_valid = false;
     }
 

@@ -1,0 +1,217 @@
+//! The rayon backend: pair solves in parallel into a buffer, then a parallel per-particle
+//! gather that adds each particle's contributions in increasing pair index, then the totals in
+//! pair order. Every floating-point sum is taken in the same order as the serial backend, so
+//! the results are bit-identical to it for every thread count. Neighbour-list builds split the
+//! per-particle searches over threads and concatenate them in particle order (the same list).
+//! Below [`PARALLEL_MIN_PAIRS`] pairs everything runs inline on the calling thread.
+
+use rayon::prelude::*;
+use spherojam_core::force::{
+    EllipsoidFrames, ForceBackend, ForceOutput, ForceTotals, Frames, PairForce, SpheroidFrames,
+    System, pair_force, serial_pairs,
+};
+use spherojam_core::lees_edwards::LeesEdwards;
+use spherojam_core::neighbor::{NeighborList, PairEntry};
+use spherojam_core::species::SpeciesTable;
+use spherojam_core::state::State;
+
+/// Below this many listed pairs, threads cost more than they save (N = 64 has about 400).
+pub const PARALLEL_MIN_PAIRS: usize = 4096;
+
+/// Pair indices per particle, in increasing order; the top bit marks "particle is `j`".
+#[derive(Clone, Debug, Default)]
+struct Incidence {
+    start: Vec<u32>,
+    items: Vec<u32>,
+    key: (u64, usize),
+}
+
+const SECOND: u32 = 1 << 31;
+
+impl Incidence {
+    fn update(&mut self, list: &NeighborList, n: usize) {
+        let key = (list.builds(), list.pairs().len());
+        if key == self.key && self.start.len() == n + 1 {
+            return;
+        }
+        self.key = key;
+        self.start.clear();
+        self.start.resize(n + 1, 0);
+        for e in list.pairs() {
+            self.start[e.i as usize + 1] += 1;
+            self.start[e.j as usize + 1] += 1;
+        }
+        for i in 0..n {
+            self.start[i + 1] += self.start[i];
+        }
+        let mut fill = self.start.clone();
+        self.items.clear();
+        self.items.resize(2 * list.pairs().len(), 0);
+        for (k, e) in list.pairs().iter().enumerate() {
+            self.items[fill[e.i as usize] as usize] = k as u32;
+            fill[e.i as usize] += 1;
+            self.items[fill[e.j as usize] as usize] = k as u32 | SECOND;
+            fill[e.j as usize] += 1;
+        }
+    }
+}
+
+/// The rayon backend.
+#[derive(Debug)]
+pub struct RayonBackend {
+    pool: rayon::ThreadPool,
+    spheroids: SpheroidFrames,
+    ellipsoids: EllipsoidFrames,
+    results: Vec<Option<PairForce>>,
+    incidence: Incidence,
+}
+
+impl RayonBackend {
+    /// A backend on its own pool of `threads` threads (0: one per core).
+    pub fn new(threads: usize) -> Self {
+        let pool =
+            rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("thread pool");
+        RayonBackend {
+            pool,
+            spheroids: SpheroidFrames::default(),
+            ellipsoids: EllipsoidFrames::default(),
+            results: Vec::new(),
+            incidence: Incidence::default(),
+        }
+    }
+
+    /// Threads in the pool.
+    pub fn threads(&self) -> usize {
+        self.pool.current_num_threads()
+    }
+}
+
+fn parallel_pairs<F: Frames + Sync>(
+    frames: &F,
+    sys: &System,
+    state: &State,
+    pairs: &mut [PairEntry],
+    results: &mut Vec<Option<PairForce>>,
+    inc: &Incidence,
+    out: &mut ForceOutput,
+) -> ForceTotals {
+    results.clear();
+    results.resize(pairs.len(), None);
+    pairs
+        .par_iter_mut()
+        .zip(results.par_iter_mut())
+        .with_min_len(256)
+        .for_each(|(e, r)| *r = pair_force(frames, sys, state, e));
+    let results = &*results;
+    let pairs = &*pairs;
+    out.force
+        .par_iter_mut()
+        .zip(out.torque.par_iter_mut())
+        .zip(out.contacts.par_iter_mut())
+        .enumerate()
+        .with_min_len(64)
+        .for_each(|(p, ((f, t), c))| {
+            // Same operations, same order as the serial scatter.
+            for &item in &inc.items[inc.start[p] as usize..inc.start[p + 1] as usize] {
+                let k = (item & !SECOND) as usize;
+                if let Some(pf) = &results[k] {
+                    if item & SECOND == 0 {
+                        *f += pf.f_i;
+                        *t += pf.tau_i;
+                    } else {
+                        *f -= pf.f_i;
+                        *t += pf.tau_j;
+                    }
+                    *c += 1;
+                }
+            }
+        });
+    let mut totals = ForceTotals::default();
+    for (e, r) in pairs.iter().zip(results) {
+        if let Some(p) = r {
+            totals.add(p, e.i, e.j);
+        }
+    }
+    totals
+}
+
+impl ForceBackend for RayonBackend {
+    fn name(&self) -> &'static str {
+        "rayon"
+    }
+
+    fn compute(
+        &mut self,
+        sys: &System,
+        state: &State,
+        list: &mut NeighborList,
+        out: &mut ForceOutput,
+    ) -> ForceTotals {
+        out.reset(state.len());
+        let spheroids = sys.species.all_spheroids();
+        if list.pairs().len() < PARALLEL_MIN_PAIRS {
+            return if spheroids {
+                self.spheroids.prepare(&sys.species, state);
+                serial_pairs(&self.spheroids, sys, state, list.pairs_mut(), out)
+            } else {
+                self.ellipsoids.prepare(&sys.species, state);
+                serial_pairs(&self.ellipsoids, sys, state, list.pairs_mut(), out)
+            };
+        }
+        self.incidence.update(list, state.len());
+        let RayonBackend { pool, spheroids: sf, ellipsoids: ef, results, incidence, .. } = self;
+        pool.install(|| {
+            if spheroids {
+                sf.0.clear();
+                sf.0.par_extend(state.quat.par_iter().zip(&state.species).map(|(q, &s)| {
+                    spherojam_core::contact::SpheroidFrame::new(
+                        &sys.species.species[s as usize].shape,
+                        q.axis_x(),
+                    )
+                }));
+                parallel_pairs(&*sf, sys, state, list.pairs_mut(), results, incidence, out)
+            } else {
+                ef.0.clear();
+                ef.0.par_extend(state.quat.par_iter().zip(&state.species).map(|(q, &s)| {
+                    spherojam_core::contact::EllipsoidFrame::new(
+                        &sys.species.species[s as usize].shape,
+                        &q.to_matrix(),
+                    )
+                }));
+                parallel_pairs(&*ef, sys, state, list.pairs_mut(), results, incidence, out)
+            }
+        })
+    }
+
+    fn rebuild_list(
+        &mut self,
+        list: &mut NeighborList,
+        state: &State,
+        table: &SpeciesTable,
+        boxx: &LeesEdwards,
+    ) {
+        let n = state.len();
+        if n < 2048 {
+            list.build(state, table, boxx);
+            return;
+        }
+        let grid = list.grid(state, table, boxx);
+        const CHUNK: usize = 256;
+        let parts: Vec<Vec<PairEntry>> = self.pool.install(|| {
+            (0..n.div_ceil(CHUNK))
+                .into_par_iter()
+                .map(|c| {
+                    let mut scratch = Vec::new();
+                    let mut out = Vec::with_capacity(CHUNK * 8);
+                    for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
+                        grid.partners(i, state, boxx, &mut scratch, &mut out);
+                    }
+                    out
+                })
+                .collect()
+        });
+        let pairs: Vec<PairEntry> = parts.concat();
+        list.recycle(grid);
+        list.finish(pairs, state, boxx);
+    }
+}
