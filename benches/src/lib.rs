@@ -1,8 +1,23 @@
-//! Seeded workloads shared by the criterion benches (and `spherojam bench` later).
+//! Seeded workloads shared by the criterion benches and `spherojam bench`: the contact kernel
+//! on pairs of a dense packing, and sheared steady states of N = 64, 1024, 16384 particles.
+//!
+//! Bench states (cached under `target/bench-states/`, regenerated when missing): a prolate
+//! packing (`alpha = 1.3`, `phi = 0.66`) and an oblate one (`alpha = 0.8`, `phi = 0.70`), CD
+//! with `k_d = 0.5`, from a seeded random start. Shearing to strain 1 at the production rate
+//! `1e-4` would take 2e5 steps (hours at N = 16384), so the states are sheared to strain 1 at
+//! `1e-2` and then for 400 steps at `1e-4` to adapt the velocities to the benchmark's rate.
 
+use spherojam_backends::BackendKind;
 use spherojam_core::contact::{ContactOptions, EllipsoidFrame, SpheroidFrame, contact_spheroids};
+use spherojam_core::force::{Model, System};
+use spherojam_core::integrate::{DEFAULT_DT, Dynamics};
+use spherojam_core::neighbor::{DEFAULT_SKIN, NeighborList};
 use spherojam_core::rng::{Xoshiro256pp, uniform_in, unit_quaternion, unit_vector};
-use spherojam_core::{Ellipsoid, Vec3};
+use spherojam_core::setup::{Mixture, sheared_mixture};
+use spherojam_core::simulation::Simulation;
+use spherojam_core::state::State;
+use spherojam_core::{Ellipsoid, Quat, Vec3};
+use std::path::PathBuf;
 
 /// One pair of the kernel benchmark: separation `r = r_B - r_A` and both bodies in the form
 /// of each path.
@@ -22,7 +37,6 @@ pub struct BenchPair {
 
 /// `n` overlapping pairs typical of a dense packing: `mu` uniform in `[0.9, 1)`, random
 /// orientations and directions, the 50:50 bidisperse radii 0.5 and 0.7, aspect ratio `alpha`.
-/// Fixed `seed`: the same pairs on every run and machine.
 pub fn dense_pairs(alpha: f64, n: usize, seed: u64) -> Vec<BenchPair> {
     let mut rng = Xoshiro256pp::new(seed);
     let small = Ellipsoid::spheroid(0.5, alpha).unwrap();
@@ -47,6 +61,169 @@ pub fn dense_pairs(alpha: f64, n: usize, seed: u64) -> Vec<BenchPair> {
                 sb,
                 ga: EllipsoidFrame::new(&shape_a, &qa.to_matrix()),
                 gb: EllipsoidFrame::new(&shape_b, &qb.to_matrix()),
+            }
+        })
+        .collect()
+}
+
+/// Which packing.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Packing {
+    /// `alpha = 1.3`, `phi = 0.66`.
+    Prolate,
+    /// `alpha = 0.8`, `phi = 0.70`.
+    Oblate,
+}
+
+impl Packing {
+    /// `(alpha, phi)`.
+    pub fn params(self) -> (f64, f64) {
+        match self {
+            Packing::Prolate => (1.3, 0.66),
+            Packing::Oblate => (0.8, 0.70),
+        }
+    }
+    /// Name in ids and file names.
+    pub fn name(self) -> &'static str {
+        match self {
+            Packing::Prolate => "prolate",
+            Packing::Oblate => "oblate",
+        }
+    }
+}
+
+/// The benchmark shear rate.
+pub const BENCH_RATE: f64 = 1e-4;
+
+fn cache_dir() -> PathBuf {
+    let target = std::env::var_os("CARGO_TARGET_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../target"));
+    target.join("bench-states")
+}
+
+const MAGIC: &[u8; 8] = b"SPHJBST1";
+
+fn encode(state: &State, strain: f64) -> Vec<u8> {
+    let mut out = MAGIC.to_vec();
+    let mut put = |x: f64| out.extend_from_slice(&x.to_bits().to_le_bytes());
+    put(strain);
+    put(state.len() as f64);
+    for i in 0..state.len() {
+        for v in [state.pos[i], state.vel[i], state.omega[i]] {
+            v.iter().for_each(|&x| put(x));
+        }
+        state.quat[i].to_array().into_iter().for_each(&mut put);
+        put(state.species[i] as f64);
+    }
+    out
+}
+
+fn decode(data: &[u8]) -> Option<(State, f64)> {
+    if data.len() < 24 || &data[..8] != MAGIC {
+        return None;
+    }
+    let words: Vec<f64> = data[8..]
+        .chunks_exact(8)
+        .map(|c| f64::from_bits(u64::from_le_bytes(c.try_into().unwrap())))
+        .collect();
+    let (strain, n) = (words[0], words[1] as usize);
+    if words.len() != 2 + 14 * n {
+        return None;
+    }
+    let mut s = State { pos: vec![], vel: vec![], quat: vec![], omega: vec![], species: vec![] };
+    for w in words[2..].chunks_exact(14) {
+        s.pos.push(Vec3::new(w[0], w[1], w[2]));
+        s.vel.push(Vec3::new(w[3], w[4], w[5]));
+        s.omega.push(Vec3::new(w[6], w[7], w[8]));
+        s.quat.push(Quat::from_array([w[9], w[10], w[11], w[12]]));
+        s.species.push(w[13] as u16);
+    }
+    Some((s, strain))
+}
+
+/// A sheared steady state of `n` particles (cached; generated with the rayon backend when
+/// missing) as a ready [`Simulation`] at the benchmark rate with the given backend.
+pub fn bench_simulation(
+    packing: Packing,
+    n: usize,
+    backend: BackendKind,
+    threads: usize,
+) -> Simulation {
+    let (alpha, phi) = packing.params();
+    let (mut sys, fresh) =
+        sheared_mixture(&Mixture::new(n, phi, alpha), Model::default(), BENCH_RATE, 2017)
+            .expect("bench system");
+    let path = cache_dir().join(format!("{}-{n}.bin", packing.name()));
+    let (state, strain) = match std::fs::read(&path).ok().and_then(|d| decode(&d)) {
+        Some(s) if s.0.len() == n => s,
+        _ => {
+            let s = preshear(sys.clone(), fresh);
+            let _ = std::fs::create_dir_all(cache_dir());
+            let _ = std::fs::write(&path, encode(&s.0, s.1));
+            s
+        }
+    };
+    sys.boxx.set_strain(strain);
+    let mut sim = Simulation::new(
+        sys,
+        state,
+        NeighborList::new(DEFAULT_SKIN),
+        backend.make(threads),
+        DEFAULT_DT,
+        Dynamics::Inertial,
+    )
+    .expect("bench simulation");
+    let _ = sim.forces();
+    sim
+}
+
+fn preshear(mut sys: System, state: State) -> (State, f64) {
+    sys.boxx.shear_rate = 1e-2;
+    let mut sim = Simulation::new(
+        sys,
+        state,
+        NeighborList::new(DEFAULT_SKIN),
+        BackendKind::Rayon.make(0),
+        DEFAULT_DT,
+        Dynamics::Inertial,
+    )
+    .expect("preshear");
+    let steps = (1.0 / (1e-2 * DEFAULT_DT)).round() as u64;
+    for _ in 0..steps {
+        sim.step().expect("preshear step");
+    }
+    sim.stop_shear();
+    // Back on the affine flow of the benchmark rate, then let it adapt.
+    for i in 0..sim.state.len() {
+        sim.state.vel[i].x += BENCH_RATE * sim.state.pos[i].y;
+        sim.state.omega[i].z -= 0.5 * BENCH_RATE;
+    }
+    sim.set_shear_rate(BENCH_RATE);
+    for _ in 0..400 {
+        sim.step().expect("adapt step");
+    }
+    (sim.state.clone(), sim.sys.boxx.strain())
+}
+
+/// The overlapping pairs of a simulation's current state, as kernel-benchmark pairs.
+pub fn contact_pairs(sim: &Simulation) -> Vec<BenchPair> {
+    let st = &sim.state;
+    let sp = &sim.sys.species.species;
+    sim.list
+        .pairs()
+        .iter()
+        .filter(|e| e.in_contact())
+        .map(|e| {
+            let (i, j) = (e.i as usize, e.j as usize);
+            let (r, _) = sim.sys.boxx.minimum_image(&(st.pos[j] - st.pos[i]));
+            let (si, sj) = (&sp[st.species[i] as usize].shape, &sp[st.species[j] as usize].shape);
+            BenchPair {
+                r,
+                sa: SpheroidFrame::new(si, st.quat[i].axis_x()),
+                sb: SpheroidFrame::new(sj, st.quat[j].axis_x()),
+                ga: EllipsoidFrame::new(si, &st.quat[i].to_matrix()),
+                gb: EllipsoidFrame::new(sj, &st.quat[j].to_matrix()),
             }
         })
         .collect()

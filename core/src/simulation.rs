@@ -235,6 +235,13 @@ impl Simulation {
         self.forces_valid = false;
     }
 
+    /// Rebuilds the neighbour list now, through the backend (for benchmarks; runs rebuild
+    /// only when needed).
+    pub fn rebuild_list(&mut self) {
+        self.backend.rebuild_list(&mut self.list, &self.state, &self.sys.species, &self.sys.boxx);
+        self.forces_valid = false;
+    }
+
     /// Forgets the forces of the current state, so the next use re-evaluates them (for timing
     /// backends; the results are the same).
     pub fn invalidate_forces(&mut self) {
