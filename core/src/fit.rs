@@ -1,0 +1,1510 @@
+//! Weighted nonlinear fits of the scaling analysis (seed sections 1.2.3 and 1.3): the
+//! scaling collapse of pressure or shear stress (eq. 1.14), the soft- to hard-core mapping
+//! (eq. 1.18) and the divergence of the relaxation time (eqs. 1.4-1.5).
+//!
+//! Plain data in, plain data out: no files, no printing. Only with feature `std` (the
+//! default): the `levenberg-marquardt` crate is itself `no_std`, but its build script pulls in
+//! dependencies with `std` features, which the no_std build of this crate must not have.
+//!
+//! ## How every fit works
+//! All three models are fitted in log space with the Levenberg-Marquardt algorithm of the
+//! `levenberg-marquardt` crate: the residual of point `i` is
+//! `r_i = (ln y_i - ln model_i) / (y_err_i / y_i)`, so that `chi^2 = sum_i r_i^2` is the
+//! seed's eq. 1.16 to first order in the relative error. `chi^2 / dof` with
+//! `dof = points - free parameters` is reported; more points than free parameters are needed.
+//!
+//! Errors are the seed's "noise in the input" errors (section 1.3.2.2): the fit is repeated
+//! `refits` times on data redrawn from their error bars, `y_i -> y_i + y_err_i N(0, 1)`
+//! (xoshiro256++ from `seed`, Box-Muller normals; a redrawn value `<= 0`, which only happens
+//! for relative errors of tens of per cent, is drawn again). Each refit starts from the best
+//! fit and keeps the weights `y_i / y_err_i` of the original data. The reported error of a
+//! parameter is the standard deviation of its refitted values; derived quantities (`beta`
+//! of the collapse, the prefactors `A`) get theirs from the same refits. A refit that fails
+//! to converge is dropped and counted; more than a tenth of failures is an error.
+//!
+//! A fit that is not trusted is an error, never a result: too few points, a value that
+//! needs a logarithm and is `<= 0` (with its row index in the input slice), a model that
+//! does not converge, or a singular one (a reciprocal condition number below
+//! [`SINGULAR_RCOND`] of the column-normalised weighted Jacobian at the optimum, e.g. data at
+//! a single shear rate, where `q` and `a_0` cannot be told apart).
+//!
+//! ## Conventions (those of the seed, section 1.3.1.2)
+//! * `X = (phi - phi_J) gamma_dot^h` and `Y = y gamma_dot^(-q)`, with `q = q_p = y_p / (nu z)`
+//!   (`> 0`) and `h = h_p = -1 / (nu z)`, so **`h < 0`**: `gamma_dot^h` grows as the shear
+//!   rate goes to zero, as it must for `X` to be the scaling variable `dphi / gamma_dot^(1/nu z)`.
+//! * `beta = (q - 1) / h` (`> 0` for `0 < q < 1`, `h < 0`), the exponent of
+//!   `eta_p ~ (phi_J - phi)^(-beta)` (eqs. 1.1, 1.13).
+//! * The mapping exponent on the energy is `w = 1 / y_E = -h / (2 q)` (eqs. 1.17, 1.18),
+//!   [`CollapseFit::mapping_exponent`]; the mapping's `A`, `c` and `w` are reported separately
+//!   (ERRATA item 4).
+
+#![cfg(feature = "std")]
+
+use crate::math::{PI, Real, exp, ln, sin_cos, sqrt};
+use crate::rng::{Xoshiro256pp, uniform};
+use alloc::vec;
+use alloc::vec::Vec;
+use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt, TerminationReason};
+use nalgebra::{DMatrix, DVector, Dyn, Owned};
+
+/// Below this reciprocal condition number (smallest over largest singular value of the
+/// weighted Jacobian with unit-norm columns) a fit is [`FitError::Singular`].
+pub const SINGULAR_RCOND: Real = 1e-10;
+
+/// At most this many passes of the `|X|` window of the collapse.
+pub const MAX_WINDOW_PASSES: usize = 20;
+
+/// A measured point: packing fraction, shear rate, a positive observable and its standard
+/// error. For [`collapse`] `y` is the pressure or the shear stress; for [`relaxation`] the
+/// relaxation time `tau` (where `gamma_dot` is only looked at by a shear-rate window).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Point {
+    /// Packing fraction.
+    pub phi: Real,
+    /// Shear rate.
+    pub gamma_dot: Real,
+    /// The observable, `> 0`.
+    pub y: Real,
+    /// Its standard error, `> 0`.
+    pub y_err: Real,
+}
+
+/// A point of the soft- to hard-core mapping: [`Point`] with the energy per particle `e`.
+/// `y` is `eta_p = p / gamma_dot`. The error of `e` is not used (it is taken as exact).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MappingPoint {
+    /// Packing fraction.
+    pub phi: Real,
+    /// Shear rate (only looked at by a shear-rate window).
+    pub gamma_dot: Real,
+    /// Energy per particle `E`, `> 0`.
+    pub e: Real,
+    /// `eta_p`, `> 0`.
+    pub y: Real,
+    /// Its standard error, `> 0`.
+    pub y_err: Real,
+}
+
+/// Why a fit was not done or is not to be trusted.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+pub enum FitError {
+    /// No more points (in the window) than free parameters.
+    #[error("{points} points for {params} free parameters: need more points than parameters")]
+    TooFewPoints {
+        /// Points in the window.
+        points: usize,
+        /// Free parameters.
+        params: usize,
+    },
+    /// A value that the fit takes the logarithm of (or divides by) is zero or negative.
+    #[error("row {row}: {field} must be > 0 (the fit takes its logarithm), got {value}")]
+    NonPositive {
+        /// Index of the row in the input slice.
+        row: usize,
+        /// Which field.
+        field: &'static str,
+        /// Its value.
+        value: Real,
+    },
+    /// A value the fit needs is NaN or infinite.
+    #[error("row {row}: {field} must be finite, got {value}")]
+    NonFinite {
+        /// Index of the row in the input slice.
+        row: usize,
+        /// Which field.
+        field: &'static str,
+        /// Its value.
+        value: Real,
+    },
+    /// The parameters are not determined by the data (see [`SINGULAR_RCOND`]).
+    #[error(
+        "singular fit: the data do not determine the parameters (reciprocal condition number {rcond:e})"
+    )]
+    Singular {
+        /// Reciprocal condition number of the column-normalised weighted Jacobian.
+        rcond: Real,
+    },
+    /// Levenberg-Marquardt stopped without converging.
+    #[error("the fit did not converge: {reason}")]
+    NotConverged {
+        /// Why it stopped.
+        reason: &'static str,
+    },
+    /// Too many of the resampling refits did not converge.
+    #[error("{failed} of {total} resampling refits did not converge")]
+    RefitsFailed {
+        /// Failed refits.
+        failed: usize,
+        /// Refits tried.
+        total: usize,
+    },
+    /// A window is empty, reversed or not finite.
+    #[error("bad window: {0}")]
+    BadWindow(&'static str),
+    /// An option is out of range.
+    #[error("bad option: {0}")]
+    BadOptions(&'static str),
+    /// The initial guess puts this row outside the model's domain (a non-positive base of a
+    /// power, `phi_J - phi + c E^w <= 0` or `phi_J - phi <= 0`).
+    #[error("row {row}: the initial guess puts it outside the model's domain")]
+    BadInitialGuess {
+        /// Index of the row in the input slice.
+        row: usize,
+    },
+    /// The set of points with `|X| <= x_max` kept changing between passes.
+    #[error("the |X| window did not settle after {passes} passes")]
+    WindowUnstable {
+        /// Passes done.
+        passes: usize,
+    },
+}
+
+/// A fitted value with its resampled error (standard deviation over the refits; `0` for a
+/// parameter held fixed).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Estimate {
+    /// Best-fit value.
+    pub value: Real,
+    /// Standard deviation over the resampling refits.
+    pub error: Real,
+}
+
+/// Goodness of fit and bookkeeping, common to all fits.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FitStats {
+    /// `chi^2` of the best fit (log-space residuals, see the module doc).
+    pub chi2: Real,
+    /// Degrees of freedom, points minus free parameters.
+    pub dof: usize,
+    /// `chi^2 / dof`, near 1 for a good model with honest error bars.
+    pub chi2_per_dof: Real,
+    /// Number of points used.
+    pub points: usize,
+    /// Their indices in the input slice.
+    pub rows: Vec<usize>,
+    /// Resampling refits that converged (the errors come from these).
+    pub refits: usize,
+    /// Resampling refits that did not converge (dropped).
+    pub failed_refits: usize,
+}
+
+/// A closed range `[lo, hi]` of packing fraction and of shear rate; `None` keeps all.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Window {
+    /// Kept packing fractions.
+    pub phi: Option<(Real, Real)>,
+    /// Kept shear rates.
+    pub gamma_dot: Option<(Real, Real)>,
+}
+
+/// A parameter of [`mapping`]: free (with its initial value) or held fixed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Param {
+    /// Fitted, starting here.
+    Free(Real),
+    /// Held at this value.
+    Fixed(Real),
+}
+
+impl Param {
+    /// The (initial or fixed) value.
+    pub fn value(self) -> Real {
+        match self {
+            Param::Free(v) | Param::Fixed(v) => v,
+        }
+    }
+    /// Whether it is fitted.
+    pub fn is_free(self) -> bool {
+        matches!(self, Param::Free(_))
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Shared machinery: a model of ln y, the weighted LM problem, the resampling.
+// ---------------------------------------------------------------------------------------------
+
+/// Residual given to a point where the model is undefined at trial parameters: the step is
+/// rejected by the trust region, which then shrinks.
+const OUTSIDE: Real = 1e100;
+
+/// A model of `ln y` at each of its points.
+trait LogModel {
+    /// Number of points.
+    fn len(&self) -> usize;
+    /// `ln model` at point `k` for the full parameter vector `p`, with its gradient in `grad`;
+    /// `None` where the model is undefined (or not finite).
+    fn eval(&self, k: usize, p: &[Real], grad: &mut [Real]) -> Option<Real>;
+}
+
+/// The weighted least-squares problem over the free parameters.
+struct Problem<'a, M> {
+    model: &'a M,
+    free: &'a [usize],
+    p: Vec<Real>,
+    ln_y: &'a [Real],
+    inv_s: &'a [Real],
+}
+
+impl<M: LogModel> LeastSquaresProblem<Real, Dyn, Dyn> for Problem<'_, M> {
+    type ResidualStorage = Owned<Real, Dyn>;
+    type JacobianStorage = Owned<Real, Dyn, Dyn>;
+    type ParameterStorage = Owned<Real, Dyn>;
+
+    fn set_params(&mut self, x: &DVector<Real>) {
+        for (j, &i) in self.free.iter().enumerate() {
+            self.p[i] = x[j];
+        }
+    }
+
+    fn params(&self) -> DVector<Real> {
+        DVector::from_iterator(self.free.len(), self.free.iter().map(|&i| self.p[i]))
+    }
+
+    fn residuals(&self) -> Option<DVector<Real>> {
+        let mut g = vec![0.0; self.p.len()];
+        let m = self.model.len();
+        Some(DVector::from_iterator(
+            m,
+            (0..m).map(|k| match self.model.eval(k, &self.p, &mut g) {
+                Some(l) => (self.ln_y[k] - l) * self.inv_s[k],
+                None => OUTSIDE,
+            }),
+        ))
+    }
+
+    fn jacobian(&self) -> Option<DMatrix<Real>> {
+        let mut g = vec![0.0; self.p.len()];
+        let m = self.model.len();
+        let mut jac = DMatrix::zeros(m, self.free.len());
+        for k in 0..m {
+            self.model.eval(k, &self.p, &mut g)?;
+            for (c, &i) in self.free.iter().enumerate() {
+                jac[(k, c)] = -g[i] * self.inv_s[k];
+            }
+        }
+        Some(jac)
+    }
+}
+
+fn termination_text(t: &TerminationReason) -> &'static str {
+    match t {
+        TerminationReason::User(s) | TerminationReason::Numerical(s) => s,
+        TerminationReason::LostPatience => "too many function evaluations",
+        TerminationReason::NoParameters => "no parameters",
+        TerminationReason::NoResiduals => "no residuals",
+        TerminationReason::WrongDimensions(s) => s,
+        TerminationReason::NoImprovementPossible(s) => s,
+        _ => "unknown",
+    }
+}
+
+/// One weighted LM fit from `start`; the full parameter vector and `chi^2`.
+fn solve<M: LogModel>(
+    model: &M,
+    free: &[usize],
+    start: &[Real],
+    ln_y: &[Real],
+    inv_s: &[Real],
+) -> Result<(Vec<Real>, Real), FitError> {
+    let problem = Problem { model, free, p: start.to_vec(), ln_y, inv_s };
+    let lm = LevenbergMarquardt::new()
+        .with_ftol(1e-12)
+        .with_xtol(1e-12)
+        .with_gtol(1e-12)
+        .with_patience(400);
+    let (problem, report) = lm.minimize(problem);
+    // `NoImprovementPossible` means the tolerances were met at machine precision: converged.
+    let ok = report.termination.was_successful()
+        || matches!(report.termination, TerminationReason::NoImprovementPossible(_));
+    if !ok {
+        return Err(FitError::NotConverged { reason: termination_text(&report.termination) });
+    }
+    let r = problem.residuals().ok_or(FitError::NotConverged { reason: "residuals" })?;
+    let chi2 = r.norm_squared();
+    if !chi2.is_finite() || r.iter().any(|&x| x == OUTSIDE) {
+        return Err(FitError::NotConverged { reason: "the optimum is outside the model's domain" });
+    }
+    Ok((problem.p, chi2))
+}
+
+/// Reciprocal condition number of the weighted Jacobian with unit-norm columns.
+fn rcond<M: LogModel>(model: &M, free: &[usize], p: &[Real], inv_s: &[Real]) -> Real {
+    // The Jacobian does not look at `ln_y`: any slice of the right length will do.
+    let problem = Problem { model, free, p: p.to_vec(), ln_y: inv_s, inv_s };
+    let Some(mut jac) = problem.jacobian() else { return 0.0 };
+    for mut col in jac.column_iter_mut() {
+        let n = col.norm();
+        if n == 0.0 || !n.is_finite() {
+            return 0.0;
+        }
+        col /= n;
+    }
+    let sv = jac.singular_values();
+    let (mut lo, mut hi) = (Real::INFINITY, 0.0 as Real);
+    for &s in sv.iter() {
+        lo = lo.min(s);
+        hi = hi.max(s);
+    }
+    if hi > 0.0 && lo.is_finite() { lo / hi } else { 0.0 }
+}
+
+/// A normal sampler by the Box-Muller transform (one pair per two calls).
+#[derive(Debug, Default)]
+struct Normal {
+    spare: Option<Real>,
+}
+
+impl Normal {
+    fn sample(&mut self, rng: &mut Xoshiro256pp) -> Real {
+        if let Some(z) = self.spare.take() {
+            return z;
+        }
+        let u1 = 1.0 - uniform(rng); // (0, 1]
+        let u2 = uniform(rng);
+        let r = sqrt(-2.0 * ln(u1));
+        let (s, c) = sin_cos(2.0 * PI * u2);
+        self.spare = Some(r * s);
+        r * c
+    }
+}
+
+/// Settings of the resampling.
+#[derive(Clone, Copy, Debug)]
+struct Resample {
+    refits: usize,
+    seed: u64,
+}
+
+/// Best fit, resampled errors of every parameter and of the derived quantities.
+#[derive(Debug)]
+struct Analysis {
+    p: Vec<Real>,
+    p_err: Vec<Real>,
+    derived: Vec<Real>,
+    derived_err: Vec<Real>,
+    chi2: Real,
+    dof: usize,
+    refits: usize,
+    failed_refits: usize,
+}
+
+fn check_resample(refits: usize) -> Result<(), FitError> {
+    if refits < 2 {
+        return Err(FitError::BadOptions("refits must be at least 2 (100 or more recommended)"));
+    }
+    Ok(())
+}
+
+/// Mean and sample standard deviation of each column of `samples`.
+fn std_devs(samples: &[Vec<Real>], width: usize) -> Vec<Real> {
+    let n = samples.len() as Real;
+    (0..width)
+        .map(|j| {
+            let mean = samples.iter().map(|s| s[j]).sum::<Real>() / n;
+            let var =
+                samples.iter().map(|s| (s[j] - mean) * (s[j] - mean)).sum::<Real>() / (n - 1.0);
+            sqrt(var)
+        })
+        .collect()
+}
+
+/// The weighted fit of `model` to `(y, y_err)` from `start` over the `free` parameters, its
+/// singularity check and the resampled errors (also of `derived(p)`).
+fn analyse<M: LogModel>(
+    model: &M,
+    free: &[usize],
+    start: &[Real],
+    y: &[Real],
+    y_err: &[Real],
+    resample: Resample,
+    derived: &dyn Fn(&[Real]) -> Vec<Real>,
+) -> Result<Analysis, FitError> {
+    let m = model.len();
+    if m <= free.len() {
+        return Err(FitError::TooFewPoints { points: m, params: free.len() });
+    }
+    let ln_y: Vec<Real> = y.iter().map(|&v| ln(v)).collect();
+    let inv_s: Vec<Real> = y.iter().zip(y_err).map(|(&v, &e)| v / e).collect();
+    let (p, chi2) = solve(model, free, start, &ln_y, &inv_s)?;
+    let rc = rcond(model, free, &p, &inv_s);
+    if rc.is_nan() || rc < SINGULAR_RCOND {
+        return Err(FitError::Singular { rcond: rc });
+    }
+    let d0 = derived(&p);
+
+    let mut rng = Xoshiro256pp::new(resample.seed);
+    let mut normal = Normal::default();
+    let mut samples: Vec<Vec<Real>> = Vec::with_capacity(resample.refits);
+    let mut failed = 0;
+    let mut ln_r = vec![0.0; m];
+    for _ in 0..resample.refits {
+        let mut drawn = true;
+        for k in 0..m {
+            let mut tries = 0;
+            let v = loop {
+                let v = y[k] + y_err[k] * normal.sample(&mut rng);
+                tries += 1;
+                if v > 0.0 || tries >= 1000 {
+                    break v;
+                }
+            };
+            drawn &= v > 0.0;
+            ln_r[k] = ln(v);
+        }
+        match drawn.then(|| solve(model, free, &p, &ln_r, &inv_s)) {
+            Some(Ok((pr, _))) => {
+                let mut s = pr.clone();
+                s.extend(derived(&pr));
+                samples.push(s);
+            }
+            _ => failed += 1,
+        }
+    }
+    if failed * 10 > resample.refits || samples.len() < 2 {
+        return Err(FitError::RefitsFailed { failed, total: resample.refits });
+    }
+    let sd = std_devs(&samples, p.len() + d0.len());
+    let mut p_err = sd[..p.len()].to_vec();
+    for (i, e) in p_err.iter_mut().enumerate() {
+        if !free.contains(&i) {
+            *e = 0.0;
+        }
+    }
+    Ok(Analysis {
+        derived_err: sd[p.len()..].to_vec(),
+        p,
+        p_err,
+        derived: d0,
+        chi2,
+        dof: m - free.len(),
+        refits: samples.len(),
+        failed_refits: failed,
+    })
+}
+
+fn stats(a: &Analysis, rows: Vec<usize>) -> FitStats {
+    FitStats {
+        chi2: a.chi2,
+        dof: a.dof,
+        chi2_per_dof: a.chi2 / a.dof as Real,
+        points: rows.len(),
+        rows,
+        refits: a.refits,
+        failed_refits: a.failed_refits,
+    }
+}
+
+fn est(a: &Analysis, i: usize) -> Estimate {
+    Estimate { value: a.p[i], error: a.p_err[i] }
+}
+
+/// Weighted linear least squares `min |W (A x - b)|^2` with the rows already weighted;
+/// minimum-norm solution and `chi^2`.
+fn linear_lstsq(a: DMatrix<Real>, b: &DVector<Real>) -> Option<(DVector<Real>, Real)> {
+    let svd = a.clone().svd(true, true);
+    let smax = svd.singular_values.max();
+    let x = svd.solve(b, smax * 1e-13).ok()?;
+    let chi2 = (a * &x - b).norm_squared();
+    (chi2.is_finite() && x.iter().all(|v| v.is_finite())).then_some((x, chi2))
+}
+
+// ---------------------------------------------------------------------------------------------
+// Input checks and windows.
+// ---------------------------------------------------------------------------------------------
+
+fn check_range(r: Option<(Real, Real)>, what: &'static str) -> Result<(), FitError> {
+    if let Some((lo, hi)) = r {
+        if !lo.is_finite() || !hi.is_finite() {
+            return Err(FitError::BadWindow(what));
+        }
+        if lo > hi {
+            return Err(FitError::BadWindow(what));
+        }
+    }
+    Ok(())
+}
+
+fn in_range(r: Option<(Real, Real)>, v: Real) -> bool {
+    r.is_none_or(|(lo, hi)| v >= lo && v <= hi)
+}
+
+fn finite(row: usize, field: &'static str, value: Real) -> Result<Real, FitError> {
+    if value.is_finite() { Ok(value) } else { Err(FitError::NonFinite { row, field, value }) }
+}
+
+fn positive(row: usize, field: &'static str, value: Real) -> Result<Real, FitError> {
+    let v = finite(row, field, value)?;
+    if v > 0.0 { Ok(v) } else { Err(FitError::NonPositive { row, field, value }) }
+}
+
+impl Window {
+    fn check(&self) -> Result<(), FitError> {
+        check_range(self.phi, "phi range must be finite with lo <= hi")?;
+        check_range(self.gamma_dot, "gamma_dot range must be finite with lo <= hi")
+    }
+
+    /// Whether row `row` with `(phi, gamma_dot)` is inside; `gamma_dot` is looked at (and must
+    /// be finite) only where `use_gamma_dot` or a shear-rate range is set.
+    fn keeps(
+        &self,
+        row: usize,
+        phi: Real,
+        gamma_dot: Real,
+        use_gamma_dot: bool,
+    ) -> Result<bool, FitError> {
+        finite(row, "phi", phi)?;
+        if use_gamma_dot || self.gamma_dot.is_some() {
+            finite(row, "gamma_dot", gamma_dot)?;
+        }
+        Ok(in_range(self.phi, phi) && in_range(self.gamma_dot, gamma_dot))
+    }
+}
+
+fn guess(value: Real, what: &'static str) -> Result<Real, FitError> {
+    if value.is_finite() { Ok(value) } else { Err(FitError::BadOptions(what)) }
+}
+
+// ---------------------------------------------------------------------------------------------
+// 1. Scaling collapse.
+// ---------------------------------------------------------------------------------------------
+
+/// Options of [`collapse`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CollapseOptions {
+    /// Order `n` of the polynomial in `ln g(X) = sum_{i=0}^{n} a_i X^i` (default 5, the seed's).
+    pub order: usize,
+    /// Points kept by packing fraction and shear rate.
+    pub window: Window,
+    /// Keep only points with `|X| <= x_max`. Applied iteratively: first with `X` of the
+    /// initial guess, then with `X` of each fit, refitting until the kept set no longer
+    /// changes (at most [`MAX_WINDOW_PASSES`] passes, else [`FitError::WindowUnstable`]). The
+    /// resampling refits use the final set. `None` (default) keeps all.
+    pub x_max: Option<Real>,
+    /// Initial `phi_J` (default 0.64).
+    pub phi_j: Real,
+    /// Initial `q = q_p > 0` (default 0.3).
+    pub q: Real,
+    /// Initial `h = h_p = -1/(nu z) < 0` in the seed's convention (default -0.2).
+    pub h: Real,
+    /// Resampling refits for the errors (default 100; at least 2).
+    pub refits: usize,
+    /// Seed of the resampling.
+    pub seed: u64,
+}
+
+impl Default for CollapseOptions {
+    fn default() -> Self {
+        CollapseOptions {
+            order: 5,
+            window: Window::default(),
+            x_max: None,
+            phi_j: 0.64,
+            q: 0.3,
+            h: -0.2,
+            refits: 100,
+            seed: 0,
+        }
+    }
+}
+
+/// Result of [`collapse`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct CollapseFit {
+    /// Jamming packing fraction.
+    pub phi_j: Estimate,
+    /// `q = q_p = y_p / (nu z)`.
+    pub q: Estimate,
+    /// `h = h_p = -1 / (nu z)` (negative).
+    pub h: Estimate,
+    /// `beta = (q - 1) / h`, seed's eq. 1.14.
+    pub beta: Estimate,
+    /// Coefficients `a_0 .. a_n` of `ln g(X)`.
+    pub a: Vec<Estimate>,
+    /// Passes of the `|X|` window (1 without it).
+    pub window_passes: usize,
+    /// Goodness of fit and the points used.
+    pub stats: FitStats,
+}
+
+impl CollapseFit {
+    /// The exponent `w = 1/y_E = -h / (2 q)` on the energy in the mapping (seed eqs.
+    /// 1.17-1.18), from the best-fit `q` and `h`.
+    pub fn mapping_exponent(&self) -> Real {
+        -self.h.value / (2.0 * self.q.value)
+    }
+}
+
+/// `ln y = q ln gamma_dot + sum_i a_i X^i`, `X = (phi - phi_J) gamma_dot^h`;
+/// parameters `[phi_J, q, h, a_0 .. a_n]`.
+struct CollapseModel {
+    phi: Vec<Real>,
+    lng: Vec<Real>,
+    order: usize,
+}
+
+impl LogModel for CollapseModel {
+    fn len(&self) -> usize {
+        self.phi.len()
+    }
+
+    fn eval(&self, k: usize, p: &[Real], grad: &mut [Real]) -> Option<Real> {
+        let (q, h, a) = (p[1], p[2], &p[3..]);
+        let lng = self.lng[k];
+        let gh = exp(h * lng);
+        let x = (self.phi[k] - p[0]) * gh;
+        // P(X), P'(X) by Horner.
+        let (mut poly, mut dpoly) = (0.0, 0.0);
+        for &ai in a.iter().rev() {
+            dpoly = dpoly * x + poly;
+            poly = poly * x + ai;
+        }
+        let value = q * lng + poly;
+        grad[0] = -dpoly * gh;
+        grad[1] = lng;
+        grad[2] = dpoly * x * lng;
+        let mut xi = 1.0;
+        for g in grad[3..3 + self.order + 1].iter_mut() {
+            *g = xi;
+            xi *= x;
+        }
+        (value.is_finite() && grad.iter().all(|g| g.is_finite())).then_some(value)
+    }
+}
+
+/// Fits the scaling collapse of seed eq. 1.14,
+/// `y = gamma_dot^q exp(sum_{i=0}^{n} a_i X^i)`, `X = (phi - phi_J) gamma_dot^h`, with free
+/// `phi_J`, `q`, `h`, `a_0 .. a_n`, weighted in log space (see the module doc for the
+/// conventions: `h < 0`, `beta = (q - 1)/h`). The initial `a_i` are the weighted linear
+/// least-squares solution at the initial `phi_J`, `q`, `h`.
+///
+/// Every row in the window needs finite `phi`, and `gamma_dot`, `y`, `y_err` all `> 0`.
+pub fn collapse(points: &[Point], opts: &CollapseOptions) -> Result<CollapseFit, FitError> {
+    opts.window.check()?;
+    check_resample(opts.refits)?;
+    if opts.x_max.is_some_and(|xm| !(xm.is_finite() && xm > 0.0)) {
+        return Err(FitError::BadWindow("x_max must be finite and > 0"));
+    }
+    let init = [
+        guess(opts.phi_j, "initial phi_J must be finite")?,
+        guess(opts.q, "initial q must be finite")?,
+        guess(opts.h, "initial h must be finite")?,
+    ];
+    let mut cand = Vec::new();
+    for (row, pt) in points.iter().enumerate() {
+        if opts.window.keeps(row, pt.phi, pt.gamma_dot, true)? {
+            positive(row, "gamma_dot", pt.gamma_dot)?;
+            positive(row, "y", pt.y)?;
+            positive(row, "y_err", pt.y_err)?;
+            cand.push(row);
+        }
+    }
+    let n_par = 3 + opts.order + 1;
+    let free: Vec<usize> = (0..n_par).collect();
+    let x_of =
+        |row: usize, p: &[Real]| (points[row].phi - p[0]) * exp(p[2] * ln(points[row].gamma_dot));
+    let select = |p: &[Real]| -> Vec<usize> {
+        cand.iter()
+            .copied()
+            .filter(|&r| opts.x_max.is_none_or(|xm| x_of(r, p).abs() <= xm))
+            .collect()
+    };
+
+    let mut p = vec![0.0; n_par];
+    p[..3].copy_from_slice(&init);
+    let mut used = select(&p);
+    if used.len() <= n_par {
+        return Err(FitError::TooFewPoints { points: used.len(), params: n_par });
+    }
+    // Initial a_i: linear in them at fixed phi_J, q, h.
+    {
+        let w: Vec<Real> = used.iter().map(|&r| points[r].y / points[r].y_err).collect();
+        let design = DMatrix::from_fn(used.len(), opts.order + 1, |k, i| {
+            let x = x_of(used[k], &p);
+            let mut xi = 1.0;
+            for _ in 0..i {
+                xi *= x;
+            }
+            xi * w[k]
+        });
+        let rhs = DVector::from_fn(used.len(), |k, _| {
+            let pt = &points[used[k]];
+            (ln(pt.y) - p[1] * ln(pt.gamma_dot)) * w[k]
+        });
+        let (a, _) = linear_lstsq(design, &rhs).ok_or(FitError::Singular { rcond: 0.0 })?;
+        p[3..].copy_from_slice(a.as_slice());
+    }
+
+    let resample = Resample { refits: opts.refits, seed: opts.seed };
+    let beta = |p: &[Real]| vec![(p[1] - 1.0) / p[2]];
+    let mut passes = 0;
+    loop {
+        passes += 1;
+        let model = CollapseModel {
+            phi: used.iter().map(|&r| points[r].phi).collect(),
+            lng: used.iter().map(|&r| ln(points[r].gamma_dot)).collect(),
+            order: opts.order,
+        };
+        let y: Vec<Real> = used.iter().map(|&r| points[r].y).collect();
+        let y_err: Vec<Real> = used.iter().map(|&r| points[r].y_err).collect();
+        if model.len() <= n_par {
+            return Err(FitError::TooFewPoints { points: model.len(), params: n_par });
+        }
+        if opts.x_max.is_some() {
+            // Settle the window on cheap fits first; resample only on the final set.
+            let ln_y: Vec<Real> = y.iter().map(|&v| ln(v)).collect();
+            let inv_s: Vec<Real> = y.iter().zip(&y_err).map(|(&v, &e)| v / e).collect();
+            let (pf, _) = solve(&model, &free, &p, &ln_y, &inv_s)?;
+            let next = select(&pf);
+            if next != used {
+                if passes >= MAX_WINDOW_PASSES {
+                    return Err(FitError::WindowUnstable { passes });
+                }
+                used = next;
+                p = pf;
+                continue;
+            }
+            p = pf;
+        }
+        let a = analyse(&model, &free, &p, &y, &y_err, resample, &beta)?;
+        return Ok(CollapseFit {
+            phi_j: est(&a, 0),
+            q: est(&a, 1),
+            h: est(&a, 2),
+            beta: Estimate { value: a.derived[0], error: a.derived_err[0] },
+            a: (3..n_par).map(|i| est(&a, i)).collect(),
+            window_passes: passes,
+            stats: stats(&a, used),
+        });
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// 2. Soft- to hard-core mapping.
+// ---------------------------------------------------------------------------------------------
+
+/// Options of [`mapping`]. `A` is always free (its initial value is the weighted
+/// least-squares one at the other initial values).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MappingOptions {
+    /// `phi_J` (default free from 0.64).
+    pub phi_j: Param,
+    /// Coefficient `c` of `E^w` (default free from 1).
+    pub c: Param,
+    /// Exponent `w = 1/y_E` on `E` (default free from 0.5); the seed fixes it at `-h/(2q)`
+    /// of the collapse, see [`MappingOptions::from_collapse`].
+    pub w: Param,
+    /// `beta` (default free from 2.5).
+    pub beta: Param,
+    /// Points kept by packing fraction and shear rate.
+    pub window: Window,
+    /// Resampling refits for the errors (default 100; at least 2).
+    pub refits: usize,
+    /// Seed of the resampling.
+    pub seed: u64,
+}
+
+impl Default for MappingOptions {
+    fn default() -> Self {
+        MappingOptions {
+            phi_j: Param::Free(0.64),
+            c: Param::Free(1.0),
+            w: Param::Free(0.5),
+            beta: Param::Free(2.5),
+            window: Window::default(),
+            refits: 100,
+            seed: 0,
+        }
+    }
+}
+
+impl MappingOptions {
+    /// The seed's use (section 1.3.3): `w = -h/(2q)` fixed from a collapse, `phi_J` and `beta`
+    /// free from the collapse's values, `c` free from 1.
+    pub fn from_collapse(fit: &CollapseFit) -> Self {
+        MappingOptions {
+            phi_j: Param::Free(fit.phi_j.value),
+            w: Param::Fixed(fit.mapping_exponent()),
+            beta: Param::Free(fit.beta.value),
+            ..Default::default()
+        }
+    }
+}
+
+/// Result of [`mapping`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct MappingFit {
+    /// Prefactor `A`.
+    pub a: Estimate,
+    /// Coefficient `c` of `E^w`.
+    pub c: Estimate,
+    /// Exponent `w = 1/y_E` on `E`.
+    pub w: Estimate,
+    /// `beta`.
+    pub beta: Estimate,
+    /// `phi_J`.
+    pub phi_j: Estimate,
+    /// Goodness of fit and the points used.
+    pub stats: FitStats,
+}
+
+/// `ln eta_p = ln A - beta ln(phi_J - phi + c E^w)`; parameters `[phi_J, ln A, c, w, beta]`.
+struct MappingModel {
+    phi: Vec<Real>,
+    lne: Vec<Real>,
+}
+
+impl MappingModel {
+    fn base(&self, k: usize, p: &[Real]) -> Real {
+        p[0] - self.phi[k] + p[2] * exp(p[3] * self.lne[k])
+    }
+}
+
+impl LogModel for MappingModel {
+    fn len(&self) -> usize {
+        self.phi.len()
+    }
+
+    fn eval(&self, k: usize, p: &[Real], grad: &mut [Real]) -> Option<Real> {
+        let (ln_a, c, w, beta) = (p[1], p[2], p[3], p[4]);
+        let ew = exp(w * self.lne[k]);
+        let d = p[0] - self.phi[k] + c * ew;
+        if !(d > 0.0 && d.is_finite()) {
+            return None;
+        }
+        let lnd = ln(d);
+        grad[0] = -beta / d;
+        grad[1] = 1.0;
+        grad[2] = -beta * ew / d;
+        grad[3] = -beta * c * ew * self.lne[k] / d;
+        grad[4] = -lnd;
+        let value = ln_a - beta * lnd;
+        (value.is_finite() && grad.iter().all(|g| g.is_finite())).then_some(value)
+    }
+}
+
+/// Fits the soft- to hard-core mapping of seed eq. 1.18,
+/// `eta_p = A (phi_J - phi + c E^w)^(-beta)`, weighted in log space, with `A` free and each
+/// of `phi_J`, `c`, `w`, `beta` free or fixed ([`Param`]). Every row in the window needs
+/// finite `phi` and `e`, `y`, `y_err` all `> 0`; the initial values must keep
+/// `phi_J - phi + c E^w > 0` on every row ([`FitError::BadInitialGuess`]).
+pub fn mapping(points: &[MappingPoint], opts: &MappingOptions) -> Result<MappingFit, FitError> {
+    opts.window.check()?;
+    check_resample(opts.refits)?;
+    let mut rows = Vec::new();
+    for (row, pt) in points.iter().enumerate() {
+        if opts.window.keeps(row, pt.phi, pt.gamma_dot, false)? {
+            positive(row, "e", pt.e)?;
+            positive(row, "y", pt.y)?;
+            positive(row, "y_err", pt.y_err)?;
+            rows.push(row);
+        }
+    }
+    let model = MappingModel {
+        phi: rows.iter().map(|&r| points[r].phi).collect(),
+        lne: rows.iter().map(|&r| ln(points[r].e)).collect(),
+    };
+    let params = [opts.phi_j, Param::Free(0.0), opts.c, opts.w, opts.beta];
+    let free: Vec<usize> = (0..5).filter(|&i| params[i].is_free()).collect();
+    if rows.len() <= free.len() {
+        return Err(FitError::TooFewPoints { points: rows.len(), params: free.len() });
+    }
+    let mut p: Vec<Real> = params.iter().map(|q| q.value()).collect();
+    for v in &p {
+        guess(*v, "initial and fixed values must be finite")?;
+    }
+    // ln A: weighted mean of ln y + beta ln D at the initial values.
+    let (mut sw, mut swl) = (0.0, 0.0);
+    for (k, &r) in rows.iter().enumerate() {
+        let d = model.base(k, &p);
+        if !(d > 0.0 && d.is_finite()) {
+            return Err(FitError::BadInitialGuess { row: r });
+        }
+        let w = (points[r].y / points[r].y_err).powi(2);
+        sw += w;
+        swl += w * (ln(points[r].y) + p[4] * ln(d));
+    }
+    p[1] = swl / sw;
+    let y: Vec<Real> = rows.iter().map(|&r| points[r].y).collect();
+    let y_err: Vec<Real> = rows.iter().map(|&r| points[r].y_err).collect();
+    let resample = Resample { refits: opts.refits, seed: opts.seed };
+    let a = analyse(&model, &free, &p, &y, &y_err, resample, &|p: &[Real]| vec![exp(p[1])])?;
+    Ok(MappingFit {
+        a: Estimate { value: a.derived[0], error: a.derived_err[0] },
+        c: est(&a, 2),
+        w: est(&a, 3),
+        beta: est(&a, 4),
+        phi_j: est(&a, 0),
+        stats: stats(&a, rows),
+    })
+}
+
+// ---------------------------------------------------------------------------------------------
+// 3. Relaxation time.
+// ---------------------------------------------------------------------------------------------
+
+/// Options of [`relaxation`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RelaxationOptions {
+    /// Initial `phi_J`, above every kept `phi`. `None` (default): the best of a scan of
+    /// candidates above the largest `phi`, each with `ln A` and `beta` by linear least squares.
+    pub phi_j: Option<Real>,
+    /// Points kept by packing fraction and shear rate.
+    pub window: Window,
+    /// Resampling refits for the errors (default 100; at least 2).
+    pub refits: usize,
+    /// Seed of the resampling.
+    pub seed: u64,
+}
+
+impl Default for RelaxationOptions {
+    /// Scanned `phi_J`, no window, 100 refits, seed 0.
+    fn default() -> Self {
+        RelaxationOptions { phi_j: None, window: Window::default(), refits: 100, seed: 0 }
+    }
+}
+
+/// Result of [`relaxation`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct PowerLawFit {
+    /// Prefactor `A`.
+    pub a: Estimate,
+    /// Exponent `beta`.
+    pub beta: Estimate,
+    /// `phi_J`.
+    pub phi_j: Estimate,
+    /// Goodness of fit and the points used.
+    pub stats: FitStats,
+}
+
+/// `ln tau = ln A - beta ln(phi_J - phi)`; parameters `[phi_J, ln A, beta]`.
+struct PowerLawModel {
+    phi: Vec<Real>,
+}
+
+impl LogModel for PowerLawModel {
+    fn len(&self) -> usize {
+        self.phi.len()
+    }
+
+    fn eval(&self, k: usize, p: &[Real], grad: &mut [Real]) -> Option<Real> {
+        let d = p[0] - self.phi[k];
+        if d.is_nan() || d <= 0.0 {
+            return None;
+        }
+        let lnd = ln(d);
+        grad[0] = -p[2] / d;
+        grad[1] = 1.0;
+        grad[2] = -lnd;
+        let value = p[1] - p[2] * lnd;
+        (value.is_finite() && grad.iter().all(|g| g.is_finite())).then_some(value)
+    }
+}
+
+/// Fits the divergence of the relaxation time (seed eqs. 1.4-1.5),
+/// `tau = A (phi_J - phi)^(-beta)`, with free `phi_J`, `A`, `beta`, weighted in log space;
+/// `y` of each [`Point`] is `tau`. Every row in the window needs finite `phi` and `y`, `y_err`
+/// `> 0`; the fitted `phi_J` is above every kept `phi`.
+pub fn relaxation(points: &[Point], opts: &RelaxationOptions) -> Result<PowerLawFit, FitError> {
+    opts.window.check()?;
+    check_resample(opts.refits)?;
+    let mut rows = Vec::new();
+    for (row, pt) in points.iter().enumerate() {
+        if opts.window.keeps(row, pt.phi, pt.gamma_dot, false)? {
+            positive(row, "y", pt.y)?;
+            positive(row, "y_err", pt.y_err)?;
+            rows.push(row);
+        }
+    }
+    if rows.len() <= 3 {
+        return Err(FitError::TooFewPoints { points: rows.len(), params: 3 });
+    }
+    let model = PowerLawModel { phi: rows.iter().map(|&r| points[r].phi).collect() };
+    let y: Vec<Real> = rows.iter().map(|&r| points[r].y).collect();
+    let y_err: Vec<Real> = rows.iter().map(|&r| points[r].y_err).collect();
+    let (mut kmax, mut phi_min) = (0, Real::INFINITY);
+    for (k, &phi) in model.phi.iter().enumerate() {
+        if phi > model.phi[kmax] {
+            kmax = k;
+        }
+        phi_min = phi_min.min(phi);
+    }
+    let phi_max = model.phi[kmax];
+    // ln A and beta by weighted linear least squares at a given phi_J.
+    let linear = |phi_j: Real| {
+        let w: Vec<Real> = y.iter().zip(&y_err).map(|(v, e)| v / e).collect();
+        let design = DMatrix::from_fn(model.len(), 2, |k, c| {
+            w[k] * if c == 0 { 1.0 } else { -ln(phi_j - model.phi[k]) }
+        });
+        let rhs = DVector::from_fn(model.len(), |k, _| w[k] * ln(y[k]));
+        linear_lstsq(design, &rhs)
+    };
+    let phi_j0 = match opts.phi_j {
+        Some(g) => {
+            guess(g, "initial phi_J must be finite")?;
+            if g <= phi_max {
+                return Err(FitError::BadInitialGuess { row: rows[kmax] });
+            }
+            g
+        }
+        None => {
+            let span = (phi_max - phi_min).max(1e-3);
+            let mut best = (Real::INFINITY, phi_max + span);
+            for i in 0..61 {
+                let cand = phi_max + span * exp(ln(10.0) * (-4.0 + 5.0 * i as Real / 60.0));
+                if let Some((_, chi2)) = linear(cand) {
+                    if chi2 < best.0 {
+                        best = (chi2, cand);
+                    }
+                }
+            }
+            best.1
+        }
+    };
+    let (ab, _) = linear(phi_j0).ok_or(FitError::Singular { rcond: 0.0 })?;
+    let p = [phi_j0, ab[0], ab[1]];
+    let resample = Resample { refits: opts.refits, seed: opts.seed };
+    let a = analyse(&model, &[0, 1, 2], &p, &y, &y_err, resample, &|p: &[Real]| vec![exp(p[1])])?;
+    Ok(PowerLawFit {
+        a: Estimate { value: a.derived[0], error: a.derived_err[0] },
+        beta: est(&a, 2),
+        phi_j: est(&a, 0),
+        stats: stats(&a, rows),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::eprintln;
+
+    // Truth of the synthetic tables, in the seed's conventions (h < 0).
+    const PHI_J: Real = 0.645;
+    const Q: Real = 0.28;
+    const H: Real = -0.17;
+    const A: [Real; 6] = [0.8, 5.0, -3.0, 2.0, 1.0, -0.5];
+    const REL: Real = 0.01;
+
+    fn noisy(rng: &mut Xoshiro256pp, normal: &mut Normal, y: Real) -> (Real, Real) {
+        let v = y * (1.0 + REL * normal.sample(rng));
+        (v, REL * v)
+    }
+
+    /// 17 packing fractions in 0.60..0.68 times 7 shear rates in 1e-6..1e-3.
+    fn collapse_table(seed: u64) -> Vec<Point> {
+        let mut rng = Xoshiro256pp::new(seed);
+        let mut normal = Normal::default();
+        let mut out = Vec::new();
+        for i in 0..17 {
+            let phi = 0.60 + 0.005 * i as Real;
+            for j in 0..7 {
+                let gd = exp(ln(10.0) * (-6.0 + 0.5 * j as Real));
+                let x = (phi - PHI_J) * exp(H * ln(gd));
+                let poly: Real = A.iter().rev().fold(0.0, |acc, &a| acc * x + a);
+                let (y, y_err) = noisy(&mut rng, &mut normal, exp(Q * ln(gd) + poly));
+                out.push(Point { phi, gamma_dot: gd, y, y_err });
+            }
+        }
+        out
+    }
+
+    fn truth_beta() -> Real {
+        (Q - 1.0) / H
+    }
+
+    fn within(what: &str, e: Estimate, truth: Real, k: Real) {
+        assert!(
+            (e.value - truth).abs() <= k * e.error,
+            "{what}: fit {} +- {} vs truth {truth} ({:.2} errors)",
+            e.value,
+            e.error,
+            (e.value - truth) / e.error
+        );
+    }
+
+    fn spread(values: &[Real]) -> Real {
+        let n = values.len() as Real;
+        let m = values.iter().sum::<Real>() / n;
+        sqrt(values.iter().map(|v| (v - m) * (v - m)).sum::<Real>() / (n - 1.0))
+    }
+
+    fn mean(values: &[Real]) -> Real {
+        values.iter().sum::<Real>() / values.len() as Real
+    }
+
+    fn check_ratio(what: &str, errors: &[Real], values: &[Real]) {
+        let ratio = mean(errors) / spread(values);
+        eprintln!("{what}: mean resampled error / spread over draws = {ratio:.3}");
+        assert!((0.7..=1.3).contains(&ratio), "{what}: error/spread = {ratio}");
+    }
+
+    #[test]
+    fn normal_sampler_has_unit_moments() {
+        let mut rng = Xoshiro256pp::new(3);
+        let mut normal = Normal::default();
+        let n = 200_000;
+        let (mut s1, mut s2, mut s4) = (0.0, 0.0, 0.0);
+        for _ in 0..n {
+            let z = normal.sample(&mut rng);
+            s1 += z;
+            s2 += z * z;
+            s4 += z * z * z * z;
+        }
+        let n = n as Real;
+        assert!((s1 / n).abs() < 0.01);
+        assert!((s2 / n - 1.0).abs() < 0.01);
+        assert!((s4 / n - 3.0).abs() < 0.05);
+    }
+
+    #[test]
+    fn analytic_jacobians_match_numerical_ones() {
+        let cm = CollapseModel {
+            phi: vec![0.61, 0.64, 0.66],
+            lng: vec![ln(1e-6), ln(1e-4), ln(1e-3)],
+            order: 5,
+        };
+        let mm =
+            MappingModel { phi: vec![0.6, 0.63, 0.65], lne: vec![ln(1e-5), ln(1e-4), ln(3e-3)] };
+        let pm = PowerLawModel { phi: vec![0.6, 0.62, 0.64] };
+        let ln_y = [0.1, -0.3, 0.7];
+        let inv_s = [50.0, 80.0, 100.0];
+        let mut cp: Vec<Real> = vec![PHI_J, Q, H];
+        cp.extend(A);
+        fn check<M: LogModel>(what: &str, model: &M, p: Vec<Real>, ln_y: &[Real], inv_s: &[Real]) {
+            let free: Vec<usize> = (0..p.len()).collect();
+            let mut pr = Problem { model, free: &free, p, ln_y, inv_s };
+            let num = levenberg_marquardt::differentiate_numerically(&mut pr).unwrap();
+            let ana = pr.jacobian().unwrap();
+            let scale = ana.amax().max(1.0);
+            assert!((&ana - &num).amax() < 1e-5 * scale, "{what}: {ana} vs {num}");
+        }
+        check("collapse", &cm, cp, &ln_y, &inv_s);
+        check("mapping", &mm, vec![0.645, 0.4, 1.9, 0.48, 2.6], &ln_y, &inv_s);
+        check("relaxation", &pm, vec![0.645, 0.1, 2.6], &ln_y, &inv_s);
+    }
+
+    #[test]
+    fn collapse_recovers_the_synthetic_truth() {
+        let pts = collapse_table(11);
+        let fit = collapse(&pts, &CollapseOptions::default()).unwrap();
+        eprintln!(
+            "collapse: phi_J {:?} q {:?} h {:?} beta {:?} (truth beta {}) chi2/dof {:.3} points {}",
+            fit.phi_j,
+            fit.q,
+            fit.h,
+            fit.beta,
+            truth_beta(),
+            fit.stats.chi2_per_dof,
+            fit.stats.points
+        );
+        eprintln!("collapse: a {:?}", fit.a);
+        assert_eq!(fit.stats.points, pts.len());
+        assert_eq!(fit.stats.dof, pts.len() - 9);
+        assert_eq!(fit.stats.refits + fit.stats.failed_refits, 100);
+        within("phi_J", fit.phi_j, PHI_J, 2.0);
+        within("q", fit.q, Q, 2.0);
+        within("h", fit.h, H, 2.0);
+        within("beta", fit.beta, truth_beta(), 2.0);
+        for (i, (&e, &t)) in fit.a.iter().zip(&A).enumerate() {
+            // Six strongly correlated nuisance coefficients: 3 errors, not 2, for all of
+            // them at once to hold with good probability.
+            within(["a0", "a1", "a2", "a3", "a4", "a5"][i], e, t, 3.0);
+        }
+        assert!((0.6..=1.6).contains(&fit.stats.chi2_per_dof));
+        assert!((fit.mapping_exponent() - (-H / (2.0 * Q))).abs() < 0.05);
+        let mo = MappingOptions::from_collapse(&fit);
+        assert_eq!(mo.w, Param::Fixed(fit.mapping_exponent()));
+        assert_eq!(mo.beta, Param::Free(fit.beta.value));
+    }
+
+    #[test]
+    fn collapse_errors_match_the_spread_over_noise_draws() {
+        let opts = CollapseOptions::default();
+        let (mut vals, mut errs) = ([(); 4].map(|_| Vec::new()), [(); 4].map(|_| Vec::new()));
+        let mut chi = Vec::new();
+        for draw in 0..40 {
+            let pts = collapse_table(1000 + draw);
+            let fit = collapse(&pts, &CollapseOptions { seed: draw, ..opts }).unwrap();
+            for (k, e) in [fit.phi_j, fit.q, fit.h, fit.beta].into_iter().enumerate() {
+                vals[k].push(e.value);
+                errs[k].push(e.error);
+            }
+            chi.push(fit.stats.chi2_per_dof);
+        }
+        eprintln!("collapse: mean chi2/dof over draws {:.3}", mean(&chi));
+        for (k, what) in ["phi_J", "q", "h", "beta"].iter().enumerate() {
+            eprintln!("collapse {what}: mean over draws {:.5}", mean(&vals[k]));
+            check_ratio(what, &errs[k], &vals[k]);
+        }
+    }
+
+    #[test]
+    fn collapse_x_window_is_iterated_to_a_fixed_set() {
+        let pts = collapse_table(12);
+        let opts = CollapseOptions { x_max: Some(0.3), order: 3, refits: 20, ..Default::default() };
+        let fit = collapse(&pts, &opts).unwrap();
+        assert!(fit.stats.points < pts.len());
+        for &r in &fit.stats.rows {
+            let x = (pts[r].phi - fit.phi_j.value) * exp(fit.h.value * ln(pts[r].gamma_dot));
+            assert!(x.abs() <= 0.3);
+        }
+        assert!(fit.window_passes >= 1);
+        within("phi_J", fit.phi_j, PHI_J, 3.0);
+    }
+
+    /// E = gamma_dot^0.6 exp(40 (phi - phi_J)), eta_p from eq. 1.18.
+    const MA: Real = 1.5;
+    const MC: Real = 1.9;
+    const MW: Real = 0.48;
+    const MBETA: Real = 2.6;
+
+    fn mapping_table(seed: u64) -> Vec<MappingPoint> {
+        let mut rng = Xoshiro256pp::new(seed);
+        let mut normal = Normal::default();
+        let mut out = Vec::new();
+        for i in 0..13 {
+            let phi = 0.60 + 0.005 * i as Real;
+            for j in 0..7 {
+                let gd = exp(ln(10.0) * (-6.0 + 0.5 * j as Real));
+                let e = exp(0.6 * ln(gd) + 40.0 * (phi - PHI_J));
+                let d = PHI_J - phi + MC * exp(MW * ln(e));
+                assert!(d > 0.0);
+                let (y, y_err) = noisy(&mut rng, &mut normal, MA * exp(-MBETA * ln(d)));
+                out.push(MappingPoint { phi, gamma_dot: gd, e, y, y_err });
+            }
+        }
+        out
+    }
+
+    fn mapping_guess() -> MappingOptions {
+        MappingOptions {
+            phi_j: Param::Free(0.64),
+            c: Param::Free(1.5),
+            w: Param::Free(0.45),
+            beta: Param::Free(2.4),
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn mapping_recovers_the_synthetic_truth() {
+        let pts = mapping_table(21);
+        let fit = mapping(&pts, &mapping_guess()).unwrap();
+        eprintln!(
+            "mapping: A {:?} c {:?} w {:?} beta {:?} phi_J {:?} chi2/dof {:.3}",
+            fit.a, fit.c, fit.w, fit.beta, fit.phi_j, fit.stats.chi2_per_dof
+        );
+        within("A", fit.a, MA, 2.0);
+        within("c", fit.c, MC, 2.0);
+        within("w", fit.w, MW, 2.0);
+        within("beta", fit.beta, MBETA, 2.0);
+        within("phi_J", fit.phi_j, PHI_J, 2.0);
+        assert!((0.6..=1.6).contains(&fit.stats.chi2_per_dof));
+        assert_eq!(fit.stats.dof, pts.len() - 5);
+
+        // w held fixed: one parameter fewer, reported with zero error.
+        let fixed = MappingOptions { w: Param::Fixed(MW), ..mapping_guess() };
+        let fit = mapping(&pts, &fixed).unwrap();
+        assert_eq!((fit.w.value, fit.w.error), (MW, 0.0));
+        assert_eq!(fit.stats.dof, pts.len() - 4);
+        within("c (w fixed)", fit.c, MC, 2.0);
+        within("beta (w fixed)", fit.beta, MBETA, 2.0);
+    }
+
+    #[test]
+    fn mapping_errors_match_the_spread_over_noise_draws() {
+        let (mut vals, mut errs) = ([(); 5].map(|_| Vec::new()), [(); 5].map(|_| Vec::new()));
+        let mut chi = Vec::new();
+        for draw in 0..40 {
+            let pts = mapping_table(2000 + draw);
+            let opts = MappingOptions { seed: draw, ..mapping_guess() };
+            let fit = mapping(&pts, &opts).unwrap();
+            for (k, e) in [fit.a, fit.c, fit.w, fit.beta, fit.phi_j].into_iter().enumerate() {
+                vals[k].push(e.value);
+                errs[k].push(e.error);
+            }
+            chi.push(fit.stats.chi2_per_dof);
+        }
+        eprintln!("mapping: mean chi2/dof over draws {:.3}", mean(&chi));
+        for (k, what) in ["A", "c", "w", "beta", "phi_J"].iter().enumerate() {
+            check_ratio(what, &errs[k], &vals[k]);
+        }
+    }
+
+    const TA: Real = 0.8;
+    const TBETA: Real = 2.6;
+
+    fn relaxation_table(seed: u64) -> Vec<Point> {
+        let mut rng = Xoshiro256pp::new(seed);
+        let mut normal = Normal::default();
+        (0..25)
+            .map(|i| {
+                let phi = 0.58 + 0.0025 * i as Real;
+                let (y, y_err) = noisy(&mut rng, &mut normal, TA * exp(-TBETA * ln(PHI_J - phi)));
+                Point { phi, gamma_dot: 1e-6, y, y_err }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn relaxation_recovers_the_synthetic_truth() {
+        let pts = relaxation_table(31);
+        let fit = relaxation(&pts, &RelaxationOptions::default()).unwrap();
+        eprintln!(
+            "relaxation: A {:?} beta {:?} phi_J {:?} chi2/dof {:.3}",
+            fit.a, fit.beta, fit.phi_j, fit.stats.chi2_per_dof
+        );
+        within("A", fit.a, TA, 2.0);
+        within("beta", fit.beta, TBETA, 2.0);
+        within("phi_J", fit.phi_j, PHI_J, 2.0);
+        assert!((0.6..=1.6).contains(&fit.stats.chi2_per_dof));
+        // A given initial phi_J converges to the same fit.
+        let g = relaxation(
+            &pts,
+            &RelaxationOptions { phi_j: Some(0.66), ..RelaxationOptions::default() },
+        )
+        .unwrap();
+        assert!((g.phi_j.value - fit.phi_j.value).abs() < 1e-7);
+    }
+
+    #[test]
+    fn relaxation_errors_match_the_spread_over_noise_draws() {
+        let (mut vals, mut errs) = ([(); 3].map(|_| Vec::new()), [(); 3].map(|_| Vec::new()));
+        let mut chi = Vec::new();
+        for draw in 0..40 {
+            let pts = relaxation_table(3000 + draw);
+            let opts = RelaxationOptions { seed: draw, ..RelaxationOptions::default() };
+            let fit = relaxation(&pts, &opts).unwrap();
+            for (k, e) in [fit.a, fit.beta, fit.phi_j].into_iter().enumerate() {
+                vals[k].push(e.value);
+                errs[k].push(e.error);
+            }
+            chi.push(fit.stats.chi2_per_dof);
+        }
+        eprintln!("relaxation: mean chi2/dof over draws {:.3}", mean(&chi));
+        for (k, what) in ["A", "beta", "phi_J"].iter().enumerate() {
+            check_ratio(what, &errs[k], &vals[k]);
+        }
+    }
+
+    #[test]
+    fn too_few_points_is_an_error() {
+        let pts = collapse_table(1);
+        assert_eq!(
+            collapse(&pts[..9], &CollapseOptions::default()),
+            Err(FitError::TooFewPoints { points: 9, params: 9 })
+        );
+        let win = Window { phi: Some((0.60, 0.60)), gamma_dot: None };
+        assert_eq!(
+            collapse(&pts, &CollapseOptions { window: win, order: 4, ..Default::default() }),
+            Err(FitError::TooFewPoints { points: 7, params: 8 })
+        );
+        let r = relaxation_table(1);
+        assert_eq!(
+            relaxation(&r[..3], &RelaxationOptions::default()),
+            Err(FitError::TooFewPoints { points: 3, params: 3 })
+        );
+        let m = mapping_table(1);
+        let fixed = MappingOptions { w: Param::Fixed(MW), ..mapping_guess() };
+        assert_eq!(mapping(&m[..4], &fixed), Err(FitError::TooFewPoints { points: 4, params: 4 }));
+    }
+
+    #[test]
+    fn non_positive_values_name_their_row() {
+        let mut pts = collapse_table(1);
+        pts[5].y = 0.0;
+        assert_eq!(
+            collapse(&pts, &CollapseOptions::default()),
+            Err(FitError::NonPositive { row: 5, field: "y", value: 0.0 })
+        );
+        pts[5].y = 1.0;
+        pts[7].gamma_dot = -1e-5;
+        assert!(matches!(
+            collapse(&pts, &CollapseOptions::default()),
+            Err(FitError::NonPositive { row: 7, field: "gamma_dot", .. })
+        ));
+        pts[7].gamma_dot = 1e-5;
+        pts[3].y_err = 0.0;
+        assert!(matches!(
+            collapse(&pts, &CollapseOptions::default()),
+            Err(FitError::NonPositive { row: 3, field: "y_err", .. })
+        ));
+        pts[3].y_err = 0.01;
+        pts[2].phi = Real::NAN;
+        assert!(matches!(
+            collapse(&pts, &CollapseOptions::default()),
+            Err(FitError::NonFinite { row: 2, field: "phi", .. })
+        ));
+        // Outside the window a bad row is not looked at.
+        pts[2].phi = 0.5;
+        pts[2].y = -1.0;
+        let win = Window { phi: Some((0.55, 0.7)), gamma_dot: None };
+        assert!(
+            collapse(&pts, &CollapseOptions { window: win, refits: 2, ..Default::default() })
+                .is_ok()
+        );
+
+        let mut m = mapping_table(1);
+        m[4].e = 0.0;
+        assert!(matches!(
+            mapping(&m, &mapping_guess()),
+            Err(FitError::NonPositive { row: 4, field: "e", .. })
+        ));
+        let mut r = relaxation_table(1);
+        r[6].y = -2.0;
+        assert!(matches!(
+            relaxation(&r, &RelaxationOptions::default()),
+            Err(FitError::NonPositive { row: 6, field: "y", .. })
+        ));
+    }
+
+    #[test]
+    fn bad_windows_and_options_are_errors() {
+        let pts = collapse_table(1);
+        let bad = |window| CollapseOptions { window, ..Default::default() };
+        let reversed = Window { phi: Some((0.66, 0.62)), gamma_dot: None };
+        assert!(matches!(collapse(&pts, &bad(reversed)), Err(FitError::BadWindow(_))));
+        let nan = Window { phi: None, gamma_dot: Some((Real::NAN, 1.0)) };
+        assert!(matches!(collapse(&pts, &bad(nan)), Err(FitError::BadWindow(_))));
+        let neg_x = CollapseOptions { x_max: Some(-1.0), ..Default::default() };
+        assert!(matches!(collapse(&pts, &neg_x), Err(FitError::BadWindow(_))));
+        let one = CollapseOptions { refits: 1, ..Default::default() };
+        assert!(matches!(collapse(&pts, &one), Err(FitError::BadOptions(_))));
+        let inf = CollapseOptions { q: Real::INFINITY, ..Default::default() };
+        assert!(matches!(collapse(&pts, &inf), Err(FitError::BadOptions(_))));
+        let r = relaxation_table(1);
+        assert!(matches!(
+            relaxation(&r, &RelaxationOptions { window: reversed, ..RelaxationOptions::default() }),
+            Err(FitError::BadWindow(_))
+        ));
+        let m = mapping_table(1);
+        assert!(matches!(
+            mapping(&m, &MappingOptions { window: reversed, ..mapping_guess() }),
+            Err(FitError::BadWindow(_))
+        ));
+    }
+
+    #[test]
+    fn bad_initial_guesses_are_errors() {
+        let r = relaxation_table(1);
+        assert_eq!(
+            relaxation(
+                &r,
+                &RelaxationOptions { phi_j: Some(0.62), ..RelaxationOptions::default() }
+            ),
+            Err(FitError::BadInitialGuess { row: 24 })
+        );
+        let m = mapping_table(1);
+        let far = MappingOptions { phi_j: Param::Free(0.5), ..mapping_guess() };
+        assert!(matches!(mapping(&m, &far), Err(FitError::BadInitialGuess { .. })));
+    }
+
+    #[test]
+    fn a_single_shear_rate_is_singular() {
+        // At one shear rate q ln(gamma_dot) and a_0 are the same column.
+        let pts: Vec<Point> =
+            collapse_table(1).into_iter().filter(|p| (p.gamma_dot - 1e-4).abs() < 1e-9).collect();
+        assert_eq!(pts.len(), 17);
+        let r = collapse(&pts, &CollapseOptions { order: 3, refits: 2, ..Default::default() });
+        assert!(matches!(r, Err(FitError::Singular { .. })), "{r:?}");
+    }
+}
