@@ -72,8 +72,9 @@ pub struct RunConfig {
     pub steps: Option<u64>,
     /// Time step.
     pub dt: f64,
-    /// Strain skipped at the start of the summaries.
-    pub transient: f64,
+    /// Strain skipped at the start of the summaries (default: a fifth of the sheared strain).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub transient: Option<f64>,
     /// Steps between samples.
     pub sample_every: u64,
     /// Steps between snapshots (0: only the final state).
@@ -119,12 +120,12 @@ impl Default for RunConfig {
             strain: None,
             steps: None,
             dt: DEFAULT_DT,
-            transient: 0.05,
+            transient: None,
             sample_every: 100,
             snapshot_every: 0,
             checkpoint_every: "10m".into(),
             seed: 1,
-            backend: "serial".into(),
+            backend: "auto".into(),
             threads: 0,
             skin: DEFAULT_SKIN,
             out: "spherojam-run".into(),
@@ -193,7 +194,7 @@ pub struct RunArgs {
     /// Time step [0.05].
     #[arg(long)]
     pub dt: Option<f64>,
-    /// Strain skipped at the start of the summaries [0.05].
+    /// Strain skipped at the start of the summaries [a fifth of the sheared strain].
     #[arg(long)]
     pub transient: Option<f64>,
     /// Steps between samples [100].
@@ -208,7 +209,7 @@ pub struct RunArgs {
     /// Seed [1].
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Force backend: serial or auto [serial].
+    /// Force backend: serial, rayon or auto (times each on the run's state) [auto].
     #[arg(long)]
     pub backend: Option<String>,
     /// Threads, 0 for all cores [0].
@@ -272,7 +273,6 @@ impl RunArgs {
             dynamics,
             shear_rate,
             dt,
-            transient,
             sample_every,
             snapshot_every,
             checkpoint_every,
@@ -284,6 +284,9 @@ impl RunArgs {
             fit_p_min,
             fit_p_max
         );
+        if let Some(t) = self.transient {
+            c.transient = Some(t);
+        }
         if let Some(s) = self.strain {
             c.strain = Some(s);
             if self.steps.is_none() {
@@ -431,13 +434,14 @@ impl RunConfig {
             ));
         }
         let total_strain = shear_steps as f64 * c.shear_rate * c.dt;
-        if !(c.transient.is_finite() && c.transient >= 0.0)
-            || (total_strain > 0.0 && c.transient >= total_strain)
+        let transient = c.transient.unwrap_or(0.2 * total_strain);
+        if !(transient.is_finite() && transient >= 0.0)
+            || (total_strain > 0.0 && transient >= total_strain)
         {
             return Err(range_err(
                 "transient",
                 &format!("in [0, {total_strain}) (the sheared strain)"),
-                c.transient,
+                transient,
             ));
         }
         if c.sample_every == 0 {
@@ -527,7 +531,7 @@ impl RunConfig {
         }
         let _ = Vec3::zeros();
         Ok(Resolved {
-            config: c.clone(),
+            config: RunConfig { transient: Some(transient), ..c.clone() },
             protocol,
             mixture,
             model,
@@ -572,13 +576,13 @@ seed = {seed}                 # seed of the random initial configuration
 
 # --- outputs ---
 out = "{out}"   # run directory (never overwritten without --force)
-transient = {tr}         # strain skipped at the start of summary.json
+# transient = 0.04        # strain skipped at the start of summary.json [a fifth of the sheared strain]
 sample_every = {se}       # steps between rows of timeseries.csv
 snapshot_every = {sn}       # steps between frames of snapshots.xyz (0: final state only)
 checkpoint_every = "{ck}"  # a strain ("0.05") or a wall-clock time ("90s", "10m", "2h")
 
 # --- execution ---
-backend = "{be}"       # "serial" or "auto"
+backend = "{be}"         # "serial", "rayon" or "auto" (times each on this run's state, keeps the fastest)
 threads = {th}              # threads, 0 for all cores
 
 # --- relax only ---
@@ -602,7 +606,6 @@ fit_p_max = {fmax:e}         # upper end of the fit window
         skin = d.skin,
         seed = d.seed,
         out = d.out,
-        tr = d.transient,
         se = d.sample_every,
         sn = d.snapshot_every,
         ck = d.checkpoint_every,

@@ -6,6 +6,8 @@ pub mod collect;
 pub mod config;
 pub mod contact_cmd;
 pub mod error;
+pub mod fit_cmd;
+pub mod plot;
 pub mod run;
 pub mod summary;
 pub mod sweep;

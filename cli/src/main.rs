@@ -1,7 +1,7 @@
 //! `spherojam`: the command-line front end. All physics comes from `spherojam-core`; this crate
 //! only parses arguments, reads and writes files and reports errors.
 
-use spherojam_cli::{collect, config, contact_cmd, error, run, sweep};
+use spherojam_cli::{collect, config, contact_cmd, error, fit_cmd, plot, run, sweep};
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -26,10 +26,22 @@ enum Command {
     Relax(config::RunArgs),
     /// Configuration files.
     Config(ConfigArgs),
+    /// The force backends compiled in, the instruction set and the thread count.
+    Backends,
     /// A grid of runs, locally or as a SLURM job array.
     Sweep(sweep::SweepArgs),
     /// One table row per finished run: parameters, summary means and errors.
     Collect(collect::CollectArgs),
+    /// Plot columns of a run's timeseries.csv against strain or time (PNG or SVG).
+    Plot(plot::PlotArgs),
+    /// Scaling collapse of p (or sigma) from a collected table (weighted Levenberg-Marquardt).
+    Collapse(fit_cmd::CollapseArgs),
+    /// Soft-to-hard mapping eta_p = A (phi_J - phi + c E^w)^(-beta) from a collected table.
+    Mapping(fit_cmd::MappingArgs),
+    /// Relaxation times tau = A (phi_J - phi)^(-beta) from a table of relax runs.
+    Relaxation(fit_cmd::RelaxationArgs),
+    /// Plots of a collected table against phi: rheology, contacts or orientation.
+    PlotTable(fit_cmd::PlotTableArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -65,7 +77,24 @@ fn main() -> ExitCode {
         Command::Shear(args) => run::run(config::Protocol::Shear, &args),
         Command::Relax(args) => run::run(config::Protocol::Relax, &args),
         Command::Sweep(args) => sweep::run(&args),
+        Command::Collapse(args) => fit_cmd::run_collapse(&args),
+        Command::Mapping(args) => fit_cmd::run_mapping(&args),
+        Command::Relaxation(args) => fit_cmd::run_relaxation(&args),
+        Command::PlotTable(args) => fit_cmd::run_plot_table(&args),
+        Command::Backends => {
+            println!(
+                "backends compiled in: {}",
+                spherojam_backends::BackendKind::all().map(|k| k.name()).join(", ")
+            );
+            println!("instruction set: {}", run::instruction_set());
+            println!(
+                "threads available: {}",
+                std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
+            );
+            Ok(())
+        }
         Command::Collect(args) => collect::run(&args),
+        Command::Plot(args) => plot::run(&args),
         Command::Config(args) => {
             if args.print_default {
                 print!("{}", config::default_toml());

@@ -13,6 +13,7 @@ use crate::error::CliError;
 use crate::summary::{Table, summarize};
 use crate::xyz;
 use indicatif::{ProgressBar, ProgressStyle};
+use spherojam_backends::BackendKind;
 use spherojam_core::force::SerialBackend;
 use spherojam_core::neighbor::NeighborList;
 use spherojam_core::observe::Sample;
@@ -391,11 +392,53 @@ fn execute(
     Ok(())
 }
 
+/// Installs the configured backend; `auto` times three force evaluations of the run's own
+/// state with each compiled backend and keeps the fastest. Backends are bit-identical, so the
+/// choice changes speed only, never results.
+pub fn choose_backend(
+    sim: &mut Simulation,
+    name: &str,
+    threads: usize,
+    quiet: bool,
+) -> &'static str {
+    let kind = if name == "auto" {
+        let mut best: Option<(BackendKind, f64)> = None;
+        let mut report = Vec::new();
+        for kind in BackendKind::all() {
+            sim.set_backend(kind.make(threads));
+            let _ = sim.forces();
+            let t = Instant::now();
+            for _ in 0..3 {
+                sim.invalidate_forces();
+                let _ = sim.forces();
+            }
+            let per = t.elapsed().as_secs_f64() / 3.0;
+            report.push(format!("{} {:.3} ms", kind.name(), 1e3 * per));
+            if best.is_none_or(|(_, b)| per < b) {
+                best = Some((kind, per));
+            }
+        }
+        let kind = best.map(|b| b.0).unwrap_or(BackendKind::Serial);
+        if !quiet {
+            eprintln!(
+                "spherojam: backend auto chose {} (per force evaluation: {})",
+                kind.name(),
+                report.join(", ")
+            );
+        }
+        kind
+    } else {
+        name.parse().unwrap_or(BackendKind::Serial)
+    };
+    sim.set_backend(kind.make(threads));
+    kind.name()
+}
+
 fn write_summary(res: &Resolved, dir: &Path) -> Result<(), CliError> {
     let c = &res.config;
     let table = Table::read(&dir.join(TIMESERIES))?;
     let fit = (res.protocol == Protocol::Relax).then_some((c.fit_p_min, c.fit_p_max));
-    let summary = summarize(&table, res.protocol.name(), c.transient, fit);
+    let summary = summarize(&table, res.protocol.name(), c.transient.unwrap_or(0.0), fit);
     let text = serde_json::to_string_pretty(&summary).expect("summary serialises") + "\n";
     checkpoint::write_atomic(dir, SUMMARY, text.as_bytes())
 }
