@@ -1,6 +1,7 @@
 //! The library behind the `spherojam` binary: configuration, run directories, checkpoints,
 //! output formats and commands. All physics comes from `spherojam-core`.
 
+pub mod bench_cmd;
 pub mod checkpoint;
 pub mod collect;
 pub mod config;

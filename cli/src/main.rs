@@ -1,7 +1,7 @@
 //! `spherojam`: the command-line front end. All physics comes from `spherojam-core`; this crate
 //! only parses arguments, reads and writes files and reports errors.
 
-use spherojam_cli::{collect, config, contact_cmd, error, fit_cmd, plot, run, sweep};
+use spherojam_cli::{bench_cmd, collect, config, contact_cmd, error, fit_cmd, plot, run, sweep};
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -28,6 +28,8 @@ enum Command {
     Config(ConfigArgs),
     /// The force backends compiled in, the instruction set and the thread count.
     Backends,
+    /// Engine throughput per backend and N on sheared steady states (no criterion).
+    Bench(bench_cmd::BenchArgs),
     /// A grid of runs, locally or as a SLURM job array.
     Sweep(sweep::SweepArgs),
     /// One table row per finished run: parameters, summary means and errors.
@@ -77,6 +79,7 @@ fn main() -> ExitCode {
         Command::Shear(args) => run::run(config::Protocol::Shear, &args),
         Command::Relax(args) => run::run(config::Protocol::Relax, &args),
         Command::Sweep(args) => sweep::run(&args),
+        Command::Bench(args) => bench_cmd::run(&args),
         Command::Collapse(args) => fit_cmd::run_collapse(&args),
         Command::Mapping(args) => fit_cmd::run_mapping(&args),
         Command::Relaxation(args) => fit_cmd::run_relaxation(&args),
