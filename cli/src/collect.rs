@@ -54,6 +54,19 @@ fn run_dirs(root: &Path) -> Result<Vec<PathBuf>, CliError> {
     if root.join(RUN_TOML).exists() {
         return Ok(vec![root.to_path_buf()]);
     }
+    // A sweep directory: exactly the points of its manifest (stale run directories of an
+    // earlier spec are left out).
+    let manifest = root.join("manifest.csv");
+    if manifest.exists() {
+        let text = std::fs::read_to_string(&manifest)
+            .map_err(|source| CliError::Read { path: manifest.clone(), source })?;
+        return Ok(text
+            .lines()
+            .skip(1)
+            .filter_map(|l| l.split(',').nth(1))
+            .map(|d| root.join(d))
+            .collect());
+    }
     let rd = std::fs::read_dir(root)
         .map_err(|source| CliError::Read { path: root.to_path_buf(), source })?;
     let mut out: Vec<PathBuf> =

@@ -464,15 +464,12 @@ impl RunConfig {
                 }
             }
         };
-        match c.backend.as_str() {
-            "serial" | "auto" => {}
-            other => {
-                return Err(range_err(
-                    "backend",
-                    "one of serial, auto (see `spherojam backends`)",
-                    other,
-                ));
-            }
+        if c.backend != "auto" {
+            c.backend.parse::<spherojam_backends::BackendKind>().map_err(|e| {
+                CliError::Input(format!(
+                    "backend must be one of the compiled backends or auto: {e} (flag --backend, TOML key backend)"
+                ))
+            })?;
         }
         if c.threads > 4096 {
             return Err(range_err("threads", "in [0, 4096]", c.threads));

@@ -592,12 +592,34 @@ pub struct PlotTableArgs {
     /// Output file (.png or .svg) [TABLE-KIND.png].
     #[arg(short, long)]
     pub output: Option<PathBuf>,
+    /// Keep only rows with this aspect ratio.
+    #[arg(long)]
+    pub alpha: Option<f64>,
 }
 
 /// Runs `spherojam plot-table`: one colour per shear rate (or per aspect ratio when the table
 /// holds one shear rate).
 pub fn run_plot_table(a: &PlotTableArgs) -> Result<(), CliError> {
     let t = CsvTable::read(&a.table)?;
+    let t = match a.alpha {
+        Some(al) => {
+            let c = t.col("alpha")?;
+            let rows: Vec<Vec<String>> = t
+                .rows
+                .iter()
+                .filter(|r| r[c].parse::<f64>().is_ok_and(|x| (x - al).abs() < 1e-9))
+                .cloned()
+                .collect();
+            if rows.is_empty() {
+                return Err(CliError::Input(format!(
+                    "no rows with alpha = {al} in {}",
+                    a.table.display()
+                )));
+            }
+            CsvTable { rows, ..t }
+        }
+        None => t,
+    };
     let (phi, g, alpha) = (t.num("phi")?, t.num("shear_rate")?, t.num("alpha")?);
     let mut rates = g.clone();
     rates.sort_by(f64::total_cmp);

@@ -12,4 +12,5 @@ pub mod plot;
 pub mod run;
 pub mod summary;
 pub mod sweep;
+pub mod validate;
 pub mod xyz;

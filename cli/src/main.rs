@@ -1,7 +1,9 @@
 //! `spherojam`: the command-line front end. All physics comes from `spherojam-core`; this crate
 //! only parses arguments, reads and writes files and reports errors.
 
-use spherojam_cli::{bench_cmd, collect, config, contact_cmd, error, fit_cmd, plot, run, sweep};
+use spherojam_cli::{
+    bench_cmd, collect, config, contact_cmd, error, fit_cmd, plot, run, sweep, validate,
+};
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -28,6 +30,8 @@ enum Command {
     Config(ConfigArgs),
     /// The force backends compiled in, the instruction set and the thread count.
     Backends,
+    /// Exact-solution checks of the validation suite (JSON rows).
+    Validate(validate::ValidateArgs),
     /// Engine throughput per backend and N on sheared steady states (no criterion).
     Bench(bench_cmd::BenchArgs),
     /// A grid of runs, locally or as a SLURM job array.
@@ -80,6 +84,7 @@ fn main() -> ExitCode {
         Command::Relax(args) => run::run(config::Protocol::Relax, &args),
         Command::Sweep(args) => sweep::run(&args),
         Command::Bench(args) => bench_cmd::run(&args),
+        Command::Validate(args) => validate::run(&args),
         Command::Collapse(args) => fit_cmd::run_collapse(&args),
         Command::Mapping(args) => fit_cmd::run_mapping(&args),
         Command::Relaxation(args) => fit_cmd::run_relaxation(&args),

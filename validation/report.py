@@ -1,0 +1,214 @@
+#!/usr/bin/env python3
+"""Evaluates the validation runs of validation/run.sh and writes validation/report.md.
+
+Usage: report.py MODE OUT_DIR. Exit status 1 if any check fails. Standard library only.
+"""
+import csv
+import json
+import math
+import os
+import sys
+
+mode, out = sys.argv[1], sys.argv[2]
+quick = mode == "quick"
+rows = []  # (check, quantity, expected, measured, passed)
+
+
+def add(check, quantity, expected, measured, passed):
+    rows.append((check, quantity, expected, measured, bool(passed)))
+
+
+def table(name):
+    path = os.path.join(out, name + ".csv")
+    if not os.path.exists(path):
+        return []
+    with open(path) as f:
+        out_rows = []
+        for r in csv.DictReader(f):
+            for k, v in list(r.items()):
+                try:
+                    r[k] = float(v)
+                except (TypeError, ValueError):
+                    pass
+            out_rows.append(r)
+        return out_rows
+
+
+def pm(r, q):
+    return f"{r[q]:.4g} ± {r[q + '_err']:.2g}"
+
+
+def agree(a, b, q, k=2.0):
+    d = abs(a[q] - b[q])
+    s = math.hypot(a[q + "_err"], b[q + "_err"])
+    return d <= k * s or d <= 1e-12 * max(abs(a[q]), abs(b[q])), d, s
+
+
+# 1. Exact solutions.
+with open(os.path.join(out, "exact.json")) as f:
+    for r in json.load(f)["rows"]:
+        m = r["measured"]
+        add("1 exact", r["quantity"], f"{r['expected']:.6g} ({r['tolerance']})", "NaN" if m is None else f"{m:.6g}", r["pass"])
+
+# 2. Sphere limit. Errors from the spread over independent seeds: for exact spheres the
+# orientations only turn with the spins, so the initial orientations are never forgotten and
+# the block errors of one run underestimate the uncertainty of O_k.
+def over_seeds(rs, q):
+    v = [r[q] for r in rs]
+    m = sum(v) / len(v)
+    if len(v) < 2:
+        return {q: m, q + "_err": rs[0][q + "_err"]}
+    sd = math.sqrt(sum((x - m) ** 2 for x in v) / (len(v) - 1))
+    return {q: m, q + "_err": sd / math.sqrt(len(v))}
+
+
+sph = table("sphere")
+for phi in sorted({r["phi"] for r in sph}):
+    groups = {}
+    for r in sph:
+        if r["phi"] == phi:
+            groups.setdefault(r["alpha"], []).append(r)
+    if len(groups) != 2:
+        add("2 sphere limit", f"phi = {phi}", "both alphas", "missing runs", False)
+        continue
+    (a1, ra), (a2, rb) = sorted(groups.items())
+    for q in ["p", "z"]:
+        a, b = over_seeds(ra, q), over_seeds(rb, q)
+        ok, d, s = agree(a, b, q)
+        add("2 sphere limit", f"{q}(alpha={a1}) = {q}(alpha={a2}), phi = {phi}, {len(ra)} seeds", "equal within 2 sigma", f"{pm(a, q)} vs {pm(b, q)}", ok)
+    for al, rs in ((a1, ra), (a2, rb)):
+        for q in ["o_flow", "o_gradient", "o_vorticity"]:
+            r = over_seeds(rs, q)
+            dev = abs(r[q] - 1 / 3)
+            add("2 sphere limit", f"{q} = 1/3, alpha = {al}, phi = {phi}", "1/3 within 3 sigma", pm(r, q), dev <= 3 * r[q + "_err"] + 1e-9)
+
+# 3. Rheological transition.
+rh = table("rheology")
+phis = sorted({r["phi"] for r in rh})
+rates = sorted({r["shear_rate"] for r in rh})
+if len(rates) >= 2 and len(phis) >= 2:
+    lo, hi = rates[0], rates[-1]
+    slope = {}
+    for phi in phis:
+        a = next(r for r in rh if r["phi"] == phi and r["shear_rate"] == lo)
+        b = next(r for r in rh if r["phi"] == phi and r["shear_rate"] == hi)
+        slope[phi] = math.log(b["p"] / a["p"]) / math.log(hi / lo)
+    z_lo = next(r for r in rh if r["phi"] == phis[0] and r["shear_rate"] == lo)
+    z_hi = next(r for r in rh if r["phi"] == phis[-1] and r["shear_rate"] == lo)
+    add("3 rheology", f"z rises from phi = {phis[0]} to {phis[-1]}", "increase > 2", f"{pm(z_lo, 'z')} -> {pm(z_hi, 'z')}", z_hi["z"] - z_lo["z"] > 2)
+    if quick:
+        add("3 rheology", "flow exponent d ln p / d ln gamma_dot falls with phi (Bagnold 2 -> Newtonian 1)", f"s({phis[0]}) > s({phis[-1]})", f"{slope[phis[0]]:.2f} > {slope[phis[-1]]:.2f}", slope[phis[0]] > slope[phis[-1]])
+    else:
+        add("3 rheology", f"Bagnold below: s(phi={phis[0]}) near 2", "|s - 2| < |s - 1|", f"{slope[phis[0]]:.2f}", abs(slope[phis[0]] - 2) < abs(slope[phis[0]] - 1))
+        add("3 rheology", f"Newtonian above: s(phi={phis[-1]}) near 1", "|s - 1| < |s - 2|", f"{slope[phis[-1]]:.2f}", abs(slope[phis[-1]] - 1) < abs(slope[phis[-1]] - 2))
+        zs = [next(r for r in rh if r["phi"] == p and r["shear_rate"] == lo)["z"] for p in phis]
+        jumps = [(zs[i + 1] - zs[i], (phis[i] + phis[i + 1]) / 2) for i in range(len(zs) - 1)]
+        where = max(jumps)[1]
+        add("3 rheology", "sharpest rise of z", "near phi = 0.57 (within 0.03)", f"phi = {where:.3f}", abs(where - 0.57) <= 0.03)
+
+# 4. Critical scaling (collapse).
+seed = {"1.3": ("prolate", 4.0, None), "1.0": ("spheres", 2.5, 0.64)}
+for a, (what, beta_seed, phij_seed) in seed.items():
+    path = os.path.join(out, f"collapse-{a}.json")
+    if os.path.exists(path):
+        with open(path) as f:
+            c = json.load(f)
+        pj, b = c["phi_J"], c["beta"]
+        add("4 scaling", f"collapse alpha = {a}: phi_J", "0.55 < phi_J < 0.80" + (f" (seed {phij_seed})" if phij_seed else ""), f"{pj['value']:.4f} ± {pj['error']:.4f}", 0.55 < pj["value"] < 0.80)
+        add("4 scaling", f"collapse alpha = {a}: beta", f"> 0 (seed {what}: beta ~ {beta_seed})", f"{b['value']:.2f} ± {b['error']:.2f}, chi2/dof {c['stats']['chi2_per_dof']:.2f}", b["value"] > 0)
+    elif os.path.exists(os.path.join(out, f"collapse-{a}.failed")):
+        add("4 scaling", f"collapse alpha = {a}", "a converged fit", "fit failed (see commands)", False)
+
+# 5. Orientation.
+sc = table("scaling")
+for a in sorted({r["alpha"] for r in sc if r["alpha"] != 1.0}):
+    sel = sorted([r for r in sc if r["alpha"] == a and r["shear_rate"] == min(x["shear_rate"] for x in sc)], key=lambda r: r["phi"])
+    if quick:
+        ok = all(r["o_flow"] > 1 / 3 for r in sel)
+        add("5 orientation", f"prolate alpha = {a} aligns with the flow", "O_flow > 1/3 at every phi", ", ".join(f"{r['o_flow']:.3f}" for r in sel), ok)
+    else:
+        of = [r["o_flow"] for r in sel]
+        k = of.index(max(of))
+        add("5 orientation", f"O_flow has a peak, alpha = {a}", "maximum inside the phi range", f"max {of[k]:.3f} at phi = {sel[k]['phi']}", 0 < k < len(of) - 1)
+        s2 = [r["S2"] for r in sel]
+        mono = all(s2[i] <= s2[i + 1] for i in range(len(s2) - 1)) or all(s2[i] >= s2[i + 1] for i in range(len(s2) - 1))
+        add("5 orientation", f"S2 non-monotonic, alpha = {a}", "not monotonic in phi", ", ".join(f"{x:.3f}" for x in s2), not mono)
+
+# 6. Relaxation.
+rl = sorted(table("relax"), key=lambda r: r["phi"])
+taus = [(r["phi"], r["tau"], r["tau_err"]) for r in rl]
+for phi, t, e in taus:
+    add("6 relaxation", f"tau at phi = {phi}", "finite, error < tau/2", f"{t:.4g} ± {e:.2g}", math.isfinite(t) and t > 0 and e < t / 2)
+if len(taus) >= 2:
+    add("6 relaxation", "tau grows towards jamming", "tau increasing in phi", ", ".join(f"{t:.3g}" for _, t, _ in taus), all(taus[i][1] < taus[i + 1][1] for i in range(len(taus) - 1)))
+rp = os.path.join(out, "relaxation.json")
+if os.path.exists(rp):
+    with open(rp) as f:
+        r = json.load(f)
+    add("6 relaxation", "fit tau = A (phi_J - phi)^-beta", "converged", f"phi_J {r['phi_J']['value']:.4f} ± {r['phi_J']['error']:.2g}, beta {r['beta']['value']:.2f} ± {r['beta']['error']:.2g}", True)
+elif not quick or len(taus) > 3:
+    add("6 relaxation", "fit tau = A (phi_J - phi)^-beta", "converged", "fit failed", False)
+
+# 7. Elastic dominance.
+thr, pmin, gmax = (0.99, 0.64, 3e-3) if quick else (0.999, 0.59, 1e-4)
+dense = [r for r in sc if pmin <= r["phi"] <= 0.74 and r["shear_rate"] <= gmax]
+if dense:
+    worst = min(dense, key=lambda r: r["p_el_over_p"])
+    add("7 elastic dominance", f"p_el / p, {pmin} <= phi <= 0.74, gamma_dot <= {gmax}", f">= {thr}", f"min {worst['p_el_over_p']:.5f} (phi = {worst['phi']}, alpha = {worst['alpha']})", worst["p_el_over_p"] >= thr)
+
+# 8. Backend invariance.
+def summary(d):
+    with open(os.path.join(out, d, "summary.json")) as f:
+        s = json.load(f)["steady_state"]
+    return {q: s[q]["mean"] for q in ["p", "z"]} | {q + "_err": s[q]["error"] for q in ["p", "z"]}
+
+
+try:
+    s1, s2 = summary("backend-serial"), summary("backend-rayon")
+    for q in ["p", "z"]:
+        ok, d, s = agree(s1, s2, q)
+        add("8 backends", f"{q}: serial vs rayon", "equal within errors", f"{pm(s1, q)} vs {pm(s2, q)}", ok)
+except FileNotFoundError as e:
+    add("8 backends", "serial vs rayon", "both runs", f"missing: {e}", False)
+
+# Report.
+cmds = []
+with open(os.path.join(out, "commands.tsv")) as f:
+    for line in f:
+        name, secs, cmd = line.rstrip("\n").split("\t", 2)
+        cmds.append((name, float(secs), cmd))
+total = sum(c[1] for c in cmds)
+failed = [r for r in rows if not r[4]]
+lines = [
+    f"# spherojam validation report ({mode})",
+    "",
+    f"Run with `validation/run.sh{' --quick' if quick else ''}`; {len(rows)} checks, {len(failed)} failed; total wall time {total:.0f} s.",
+    "Parameters of every run are in the sweep specs and run directories under "
+    f"`validation/out/{mode}/` (each run's `run.toml`).",
+    "",
+    "| check | quantity | expected | measured | result |",
+    "| --- | --- | --- | --- | --- |",
+]
+for c, q, e, m, p in rows:
+    lines.append(f"| {c} | {q} | {e} | {m} | {'pass' if p else '**FAIL**'} |")
+lines += ["", "## Commands and timings", "", "| step | seconds | command |", "| --- | --- | --- |"]
+for name, secs, cmd in cmds:
+    lines.append(f"| {name} | {secs:.1f} | `{cmd}` |")
+lines += ["", "## Plots", ""]
+import shutil
+plots = os.path.join(os.path.dirname(os.path.abspath(__file__)), f"plots-{mode}")
+os.makedirs(plots, exist_ok=True)
+for png in sorted(p for p in os.listdir(out) if p.endswith(".png")):
+    shutil.copy(os.path.join(out, png), os.path.join(plots, png))
+    lines.append(f"![{png}](plots-{mode}/{png})")
+if quick:
+    lines += ["", "Quick mode uses shear rates 10-100 times higher and strains 5-10 times shorter than",
+              "the seed, so its physics checks test trends (z rising, the flow exponent falling from",
+              "Bagnold towards Newtonian, flow alignment, tau growing with phi) rather than the seed's",
+              "values; the full suite runs the seed's protocols (see run.sh for the reductions)."]
+report = os.path.join(os.path.dirname(out.rstrip("/")), "..", f"report{'-quick' if quick else ''}.md")
+with open(os.path.normpath(report), "w") as f:
+    f.write("\n".join(lines) + "\n")
+print("\n".join(lines[:7 + len(rows)]))
+print(f"wrote {os.path.normpath(report)}")
+sys.exit(1 if failed else 0)
