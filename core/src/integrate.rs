@@ -99,18 +99,14 @@ pub fn max_stable_dt(
 
 /// Linear and angular acceleration of an inertial particle.
 #[inline]
-pub fn accelerations(
-    sp: &Species,
-    q: Quat,
-    omega: &Vec3,
-    force: &Vec3,
-    torque: &Vec3,
-) -> (Vec3, Vec3) {
+pub fn accelerations(sp: &Species, q: Quat, omega: &Vec3, force: &Vec3, torque: &Vec3) -> (Vec3, Vec3) {
+    // Euler's equations in the body frame, where the inertia tensor is diagonal:
+    // I alpha_b = tau_b - omega_b x (I omega_b), then back to the world frame.
     let rot = q.to_matrix();
-    let iw = rot * Mat3::from_diagonal(&sp.inertia) * rot.transpose();
-    let iw_inv = rot * Mat3::from_diagonal(&sp.inertia.map(|x| 1.0 / x)) * rot.transpose();
-    let alpha = iw_inv * (torque - omega.cross(&(iw * omega)));
-    (force / sp.mass, alpha)
+    let (wb, tb) = (rot.tr_mul(omega), rot.tr_mul(torque));
+    let iw = sp.inertia.component_mul(&wb);
+    let alpha_b = (tb - wb.cross(&iw)).component_div(&sp.inertia);
+    (force / sp.mass, rot * alpha_b)
 }
 
 /// Overdamped velocities of a particle at height `y` under elastic force and torque.

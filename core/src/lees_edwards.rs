@@ -6,7 +6,7 @@
 //! unbounded (a run may reach strain 1000); the offset is reduced modulo `L_x` from it, so it
 //! stays accurate to round-off of the strain itself.
 
-use crate::math::{Real, Vec3, floor, round};
+use crate::math::{Real, Vec3, floor, round_nearest};
 
 /// Why a box is unusable.
 #[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
@@ -115,11 +115,11 @@ impl LeesEdwards {
     pub fn minimum_image(&self, d: &Vec3) -> (Vec3, i32) {
         let l = &self.lengths;
         let mut d = *d;
-        let k = -round(d.y / l.y);
+        let k = -round_nearest(d.y / l.y);
         d.y += k * l.y;
         d.x += k * self.offset;
-        d.x -= l.x * round(d.x / l.x);
-        d.z -= l.z * round(d.z / l.z);
+        d.x -= l.x * round_nearest(d.x / l.x);
+        d.z -= l.z * round_nearest(d.z / l.z);
         (d, k as i32)
     }
 

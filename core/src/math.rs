@@ -102,6 +102,19 @@ pub fn round(x: Real) -> Real {
     }
 }
 
+/// Nearest integer, ties to even, for `|x| < 2^51` (larger values are returned unchanged, as
+/// they are integers already). Inline arithmetic: `round` is a library call on the x86-64
+/// baseline (no SSE4.1), and the minimum image takes three per pair.
+#[inline(always)]
+pub fn round_nearest(x: Real) -> Real {
+    const MAGIC: Real = 6_755_399_441_055_744.0; // 1.5 * 2^52
+    if x.abs() < 2_251_799_813_685_248.0 {
+        (x + MAGIC) - MAGIC
+    } else {
+        x
+    }
+}
+
 /// Largest integer not above `x`.
 #[inline]
 pub fn floor(x: Real) -> Real {
