@@ -30,6 +30,10 @@ pub struct BenchArgs {
     /// Minimum seconds of stepping per measurement.
     #[arg(long, default_value_t = 2.0)]
     pub seconds: f64,
+    /// Use the seeded random start instead of the cached sheared state (no pre-shearing;
+    /// for memory checks at large N, e.g. --n 1000000 --fresh).
+    #[arg(long)]
+    pub fresh: bool,
     /// Also write the table as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
@@ -39,6 +43,35 @@ fn memory_kib(key: &str) -> Option<u64> {
     let s = std::fs::read_to_string("/proc/self/status").ok()?;
     let line = s.lines().find(|l| l.starts_with(key))?;
     line.split_whitespace().nth(1)?.parse().ok()
+}
+
+fn fresh_simulation(
+    packing: Packing,
+    n: usize,
+    kind: BackendKind,
+    threads: usize,
+) -> Result<spherojam_core::simulation::Simulation, CliError> {
+    use spherojam_core::force::Model;
+    use spherojam_core::integrate::{DEFAULT_DT, Dynamics};
+    use spherojam_core::neighbor::{DEFAULT_SKIN, NeighborList};
+    use spherojam_core::setup::{Mixture, sheared_mixture};
+    let (alpha, phi) = packing.params();
+    let (sys, state) = sheared_mixture(
+        &Mixture::new(n, phi, alpha),
+        Model::default(),
+        spherojam_benches::BENCH_RATE,
+        2017,
+    )
+    .map_err(|e| CliError::Input(e.to_string()))?;
+    spherojam_core::simulation::Simulation::new(
+        sys,
+        state,
+        NeighborList::new(DEFAULT_SKIN),
+        kind.make(threads),
+        DEFAULT_DT,
+        Dynamics::Inertial,
+    )
+    .map_err(|e| CliError::Input(e.to_string()))
 }
 
 /// Runs the command.
@@ -88,7 +121,11 @@ pub fn run(a: &BenchArgs) -> Result<(), CliError> {
     let mut rows = Vec::new();
     for &n in &ns {
         for &kind in &kinds {
-            let mut sim = bench_simulation(packing, n, kind, a.threads);
+            let mut sim = if a.fresh {
+                fresh_simulation(packing, n, kind, a.threads)?
+            } else {
+                bench_simulation(packing, n, kind, a.threads)
+            };
             for _ in 0..3 {
                 sim.step().map_err(|e| CliError::Input(e.to_string()))?;
             }
