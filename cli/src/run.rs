@@ -273,7 +273,7 @@ fn execute(
         res.dynamics,
     )
     .map_err(|e| CliError::Input(e.to_string()))?;
-    let backend = sim.backend_name();
+    let backend = choose_backend(&mut sim, &c.backend, c.threads, quiet);
     let config_toml = toml::to_string(&res.config).expect("config serialises");
     let ts_path: PathBuf = dir.join(TIMESERIES);
     let sn_path: PathBuf = dir.join(SNAPSHOTS);

@@ -36,11 +36,13 @@ fn read(p: &Path) -> Vec<u8> {
     std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
 
+/// `run.toml` without the lines that say when, and with which backend (`auto` times them),
+/// the run started: both legitimately differ between two executions of the same run.
 fn without_start_time(p: &Path) -> String {
     String::from_utf8(read(p))
         .unwrap()
         .lines()
-        .filter(|l| !l.starts_with("# started"))
+        .filter(|l| !l.starts_with("# started") && !l.starts_with("# backend"))
         .collect::<Vec<_>>()
         .join("\n")
 }
@@ -411,4 +413,42 @@ fn bad_inputs_exit_2_with_one_line_and_write_nothing() {
         String::from_utf8_lossy(&o.stderr).contains("fit_p_min (0.001) must be below fit_p_max")
     );
     assert!(!out.exists());
+}
+
+/// `--backend auto` times the compiled backends on the run's own state, says which it chose
+/// and why, and records a backend that exists.
+#[test]
+fn auto_backend_picks_a_compiled_backend() {
+    let root = scratch("auto");
+    let d = root.join("a");
+    let o = bin()
+        .arg("shear")
+        .args(["--n", "64", "--phi", "0.6", "--shear-rate", "1e-2", "--strain", "0.02"])
+        .args(["--backend", "auto"])
+        .arg("--out")
+        .arg(&d)
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    let line = err
+        .lines()
+        .find(|l| l.contains("backend auto chose"))
+        .unwrap_or_else(|| panic!("no choice reported: {err}"));
+    let listing = String::from_utf8(bin().arg("backends").output().unwrap().stdout).unwrap();
+    let compiled: Vec<String> = listing
+        .lines()
+        .next()
+        .unwrap()
+        .trim_start_matches("backends compiled in: ")
+        .split(", ")
+        .map(String::from)
+        .collect();
+    let chosen = line.split("chose ").nth(1).unwrap().split_whitespace().next().unwrap();
+    assert!(compiled.iter().any(|c| c == chosen), "{chosen} not in {compiled:?}");
+    for c in &compiled {
+        assert!(line.contains(&format!("{c} ")), "timing of {c} missing: {line}");
+    }
+    let toml = String::from_utf8(read(&d.join("run.toml"))).unwrap();
+    assert!(toml.contains(&format!("# backend = \"{chosen}\"")), "{toml}");
 }
