@@ -1,15 +1,20 @@
 //! Force backends of spherojam, chosen at run time: the serial reference (in
-//! `spherojam-core`) and a rayon backend that is bit-identical to it for every thread count.
+//! `spherojam-core`), a rayon backend, a SIMD backend and both combined, all bit-identical
+//! to the serial reference (the rayon ones for every thread count).
 //!
-//! Backends own loops and data movement only; every pair's physics is
-//! [`spherojam_core::force::pair_force`], written once in core.
+//! Backends own loops and data movement only; every pair's physics is the pair kernel of
+//! [`spherojam_core::contact::kernel`], written once in core over a lane type: the serial and
+//! rayon backends run it on `f64` (through [`spherojam_core::force::pair_force`]), the SIMD
+//! backends on `f64x4`.
 
 pub mod rayon_backend;
+pub mod simd_backend;
 
 use core::str::FromStr;
 use spherojam_core::force::{ForceBackend, SerialBackend};
 
 pub use rayon_backend::RayonBackend;
+pub use simd_backend::{RayonSimdBackend, SimdBackend, simd_description};
 
 /// The backends compiled into this build.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -18,12 +23,17 @@ pub enum BackendKind {
     Serial,
     /// Pairs and per-particle gathers on a rayon thread pool; bit-identical to serial.
     Rayon,
+    /// Pairs four at a time in SIMD lanes (`f64x4`, see [`simd_description`]); bit-identical
+    /// to serial.
+    Simd,
+    /// SIMD lanes on a rayon thread pool; bit-identical to serial.
+    RayonSimd,
 }
 
 impl BackendKind {
     /// Every compiled backend.
-    pub fn all() -> [BackendKind; 2] {
-        [BackendKind::Serial, BackendKind::Rayon]
+    pub fn all() -> [BackendKind; 4] {
+        [BackendKind::Serial, BackendKind::Rayon, BackendKind::Simd, BackendKind::RayonSimd]
     }
 
     /// Name used by `--backend`.
@@ -31,6 +41,8 @@ impl BackendKind {
         match self {
             BackendKind::Serial => "serial",
             BackendKind::Rayon => "rayon",
+            BackendKind::Simd => "simd",
+            BackendKind::RayonSimd => "rayon-simd",
         }
     }
 
@@ -39,6 +51,8 @@ impl BackendKind {
         match self {
             BackendKind::Serial => Box::new(SerialBackend::new()),
             BackendKind::Rayon => Box::new(RayonBackend::new(threads)),
+            BackendKind::Simd => Box::new(SimdBackend::<simd_backend::SimdLane>::new()),
+            BackendKind::RayonSimd => Box::new(RayonSimdBackend::new(threads)),
         }
     }
 }

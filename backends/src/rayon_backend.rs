@@ -20,7 +20,7 @@ pub const PARALLEL_MIN_PAIRS: usize = 4096;
 
 /// Pair indices per particle, in increasing order; the top bit marks "particle is `j`".
 #[derive(Clone, Debug, Default)]
-struct Incidence {
+pub(crate) struct Incidence {
     start: Vec<u32>,
     items: Vec<u32>,
     key: (u64, usize),
@@ -29,7 +29,7 @@ struct Incidence {
 const SECOND: u32 = 1 << 31;
 
 impl Incidence {
-    fn update(&mut self, list: &NeighborList, n: usize) {
+    pub(crate) fn update(&mut self, list: &NeighborList, n: usize) {
         let key = (list.builds(), list.pairs().len());
         if key == self.key && self.start.len() == n + 1 {
             return;
@@ -84,6 +84,11 @@ impl RayonBackend {
     pub fn threads(&self) -> usize {
         self.pool.current_num_threads()
     }
+
+    /// The pool (shared with the `rayon-simd` backend).
+    pub(crate) fn pool(&self) -> &rayon::ThreadPool {
+        &self.pool
+    }
 }
 
 fn parallel_pairs<F: Frames + Sync>(
@@ -102,8 +107,18 @@ fn parallel_pairs<F: Frames + Sync>(
         .zip(results.par_iter_mut())
         .with_min_len(256)
         .for_each(|(e, r)| *r = pair_force(frames, sys, state, e));
-    let results = &*results;
-    let pairs = &*pairs;
+    ordered_gather(results, pairs, inc, out)
+}
+
+/// The parallel per-particle gather of per-pair results (each particle's contributions in
+/// increasing pair index, the serial scatter's operations and order), then the totals in pair
+/// order. Runs on the current rayon pool.
+pub(crate) fn ordered_gather(
+    results: &[Option<PairForce>],
+    pairs: &[PairEntry],
+    inc: &Incidence,
+    out: &mut ForceOutput,
+) -> ForceTotals {
     out.force
         .par_iter_mut()
         .zip(out.torque.par_iter_mut())

@@ -209,7 +209,7 @@ pub struct RunArgs {
     /// Seed [1].
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Force backend: serial, rayon or auto (times each on the run's state) [auto].
+    /// Force backend: serial, rayon, simd, rayon-simd or auto (times each on the run's state) [auto].
     #[arg(long)]
     pub backend: Option<String>,
     /// Threads, 0 for all cores [0].
@@ -579,7 +579,7 @@ snapshot_every = {sn}       # steps between frames of snapshots.xyz (0: final st
 checkpoint_every = "{ck}"  # a strain ("0.05") or a wall-clock time ("90s", "10m", "2h")
 
 # --- execution ---
-backend = "{be}"         # "serial", "rayon" or "auto" (times each on this run's state, keeps the fastest)
+backend = "{be}"         # "serial", "rayon", "simd", "rayon-simd" or "auto" (times each on this run's state, keeps the fastest)
 threads = {th}              # threads, 0 for all cores
 
 # --- relax only ---

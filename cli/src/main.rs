@@ -95,6 +95,7 @@ fn main() -> ExitCode {
                 spherojam_backends::BackendKind::all().map(|k| k.name()).join(", ")
             );
             println!("instruction set: {}", run::instruction_set());
+            println!("simd lanes: {}", spherojam_backends::simd_description());
             println!(
                 "threads available: {}",
                 std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)

@@ -1051,10 +1051,10 @@ pub fn relaxation(points: &[Point], opts: &RelaxationOptions) -> Result<PowerLaw
             let mut best = (Real::INFINITY, phi_max + span);
             for i in 0..61 {
                 let cand = phi_max + span * exp(ln(10.0) * (-4.0 + 5.0 * i as Real / 60.0));
-                if let Some((_, chi2)) = linear(cand) {
-                    if chi2 < best.0 {
-                        best = (chi2, cand);
-                    }
+                if let Some((_, chi2)) = linear(cand)
+                    && chi2 < best.0
+                {
+                    best = (chi2, cand);
                 }
             }
             best.1

@@ -6,6 +6,8 @@
 //! `r_ij = r_i - r_j` and force `f_ij` on `i` from `j`, the pressure-tensor sums are
 //! `V P_ab = sum_{i<j} r_ij,a f_ij,b`, so `p = tr(P)/3 > 0` under compression.
 
+use crate::contact::kernel::{MotionL, pair_terms, virial};
+use crate::contact::lane::Vec3L;
 use crate::contact::{
     Contact, ContactOptions, EllipsoidFrame, SpheroidFrame, contact_ellipsoids, contact_spheroids,
 };
@@ -238,7 +240,9 @@ impl Frames for EllipsoidFrames {
 }
 
 /// The interaction of one listed pair: solves the contact once (warm-started from the entry),
-/// updates the entry's `lambda` and `mu`, and returns the forces if the pair overlaps.
+/// updates the entry's `lambda` and `mu`, and returns the forces if the pair overlaps. The
+/// forces, torques and virials (elastic and CD) are [`pair_terms`] and [`virial`] on `f64`,
+/// the code the SIMD backends run on lanes.
 #[inline]
 pub fn pair_force<F: Frames>(
     frames: &F,
@@ -259,27 +263,27 @@ pub fn pair_force<F: Frames>(
     if c.mu >= 1.0 {
         return None;
     }
-    let r_ij = -r;
-    let mut f_i = c.f_a;
-    let mut tau_i = c.tau_a;
-    let mut tau_j = c.tau_b;
-    let mut virial_dis = Mat3::zeros();
-    if sys.model.dissipation == Dissipation::Contact && sys.model.k_d != 0.0 {
-        let v_i = state.vel[i] + state.omega[i].cross(&c.lever_a);
-        let v_j = sys.boxx.image_velocity(&state.vel[j], k) + state.omega[j].cross(&c.lever_b);
-        let f_dis = (v_i - v_j) * (-sys.model.k_d);
-        f_i += f_dis;
-        tau_i += c.lever_a.cross(&f_dis);
-        tau_j -= c.lever_b.cross(&f_dis);
-        virial_dis = r_ij * f_dis.transpose();
-    }
+    let motion;
+    let dissipation = if sys.model.dissipation == Dissipation::Contact && sys.model.k_d != 0.0 {
+        motion = MotionL {
+            v_i: Vec3L::from_vec3(&state.vel[i]),
+            omega_i: Vec3L::from_vec3(&state.omega[i]),
+            v_j: Vec3L::from_vec3(&sys.boxx.image_velocity(&state.vel[j], k)),
+            omega_j: Vec3L::from_vec3(&state.omega[j]),
+        };
+        Some((&motion, sys.model.k_d))
+    } else {
+        None
+    };
+    let t = pair_terms(&c.lanes(), dissipation);
+    let r = Vec3L::from_vec3(&r);
     Some(PairForce {
-        f_i,
-        tau_i,
-        tau_j,
+        f_i: t.f_i.to_vec3(),
+        tau_i: t.tau_i.to_vec3(),
+        tau_j: t.tau_j.to_vec3(),
         energy: c.energy,
-        virial_el: r_ij * c.f_a.transpose(),
-        virial_dis,
+        virial_el: virial(&r, &Vec3L::from_vec3(&c.f_a)).extract(0),
+        virial_dis: t.f_dis.map_or_else(Mat3::zeros, |f| virial(&r, &f).extract(0)),
         mu: c.mu,
     })
 }

@@ -99,7 +99,13 @@ pub fn max_stable_dt(
 
 /// Linear and angular acceleration of an inertial particle.
 #[inline]
-pub fn accelerations(sp: &Species, q: Quat, omega: &Vec3, force: &Vec3, torque: &Vec3) -> (Vec3, Vec3) {
+pub fn accelerations(
+    sp: &Species,
+    q: Quat,
+    omega: &Vec3,
+    force: &Vec3,
+    torque: &Vec3,
+) -> (Vec3, Vec3) {
     // Euler's equations in the body frame, where the inertia tensor is diagonal:
     // I alpha_b = tau_b - omega_b x (I omega_b), then back to the world frame.
     let rot = q.to_matrix();

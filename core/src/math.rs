@@ -108,11 +108,7 @@ pub fn round(x: Real) -> Real {
 #[inline(always)]
 pub fn round_nearest(x: Real) -> Real {
     const MAGIC: Real = 6_755_399_441_055_744.0; // 1.5 * 2^52
-    if x.abs() < 2_251_799_813_685_248.0 {
-        (x + MAGIC) - MAGIC
-    } else {
-        x
-    }
+    if x.abs() < 2_251_799_813_685_248.0 { (x + MAGIC) - MAGIC } else { x }
 }
 
 /// Largest integer not above `x`.

@@ -446,7 +446,7 @@ impl Simulation {
         mut observer: impl FnMut(&Sample),
     ) -> Result<(), SimError> {
         for _ in 0..steps {
-            if every > 0 && self.step % every == 0 {
+            if every > 0 && self.step.is_multiple_of(every) {
                 let s = self.sample();
                 observer(&s);
             }

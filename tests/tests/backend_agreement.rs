@@ -135,5 +135,10 @@ fn backend_names_round_trip() {
         assert_eq!(k.name().parse::<BackendKind>().unwrap(), k);
         assert_eq!(k.make(2).name(), k.name());
     }
-    assert!("gpu".parse::<BackendKind>().unwrap_err().contains("compiled: serial, rayon"));
+    assert!(
+        "gpu"
+            .parse::<BackendKind>()
+            .unwrap_err()
+            .contains("compiled: serial, rayon, simd, rayon-simd, or auto")
+    );
 }

@@ -18,14 +18,21 @@
 //! `F'`: [`spheroid`] from the four invariants `r.r, r.u_A, r.u_B, u_A.u_B` (no 3x3 inverse per
 //! iteration), and [`general`] with 3x3 matrices for triaxial ellipsoids. Both are plain
 //! functions over plain data, usable from any backend and from `no_std` code.
+//!
+//! The spheroid path, the iteration and the assembly of the contact are written once, generic
+//! over a [`lane::Lane`], in [`kernel`]: the scalar functions here are its `f64`
+//! instantiation, and the SIMD backends run the same code on `f64x4` (feature `simd`).
 
 pub mod general;
+pub mod kernel;
+pub mod lane;
 pub mod solve;
 pub mod spheroid;
 
 use crate::math::{Mat3, Real, Vec3, sqrt};
 use crate::orientation::Quat;
 use crate::shape::Ellipsoid;
+use lane::Vec3L;
 
 pub use general::EllipsoidFrame;
 pub use spheroid::SpheroidFrame;
@@ -90,36 +97,62 @@ impl Contact {
         r_a + self.lever_a
     }
 
-    /// Builds the contact from a converged solve; `lever_a = (1-lambda) B_A^-1 y`.
+    /// Builds the contact from a converged solve; `lever_a = (1-lambda) B_A^-1 y`
+    /// ([`kernel::assemble`] on `f64`).
     pub fn from_solution(r: &Vec3, sol: &PwSolution, lever_a: Vec3, k_e: Real) -> Contact {
-        let l = sol.lambda;
-        let ll = l * (1.0 - l);
-        let mu = sqrt(ll * r.dot(&sol.y));
-        let lever_b = lever_a - r;
-        let (energy, f_a) = if mu < 1.0 {
-            let om = 1.0 - mu;
-            (0.5 * k_e * om * om, sol.y * (-k_e * om * ll / mu))
-        } else {
-            (0.0, Vec3::zeros())
-        };
-        let f_b = -f_a;
+        let r = Vec3L::from_vec3(r);
+        let y = Vec3L::from_vec3(&sol.y);
+        let c = kernel::assemble(
+            &r,
+            sol.lambda,
+            &y,
+            Vec3L::from_vec3(&lever_a),
+            k_e,
+            sol.iterations as Real,
+            false,
+        );
+        Contact::from_lanes(&c)
+    }
+
+    /// The `f64` lane form (not rejected).
+    #[inline(always)]
+    pub fn lanes(&self) -> kernel::ContactL<Real> {
+        kernel::ContactL {
+            mu: self.mu,
+            lambda: self.lambda,
+            lever_a: Vec3L::from_vec3(&self.lever_a),
+            lever_b: Vec3L::from_vec3(&self.lever_b),
+            energy: self.energy,
+            f_a: Vec3L::from_vec3(&self.f_a),
+            tau_a: Vec3L::from_vec3(&self.tau_a),
+            f_b: Vec3L::from_vec3(&self.f_b),
+            tau_b: Vec3L::from_vec3(&self.tau_b),
+            iterations: self.iterations as Real,
+            rejected: false,
+        }
+    }
+
+    /// From the `f64` lane form.
+    #[inline(always)]
+    pub fn from_lanes(c: &kernel::ContactL<Real>) -> Contact {
         Contact {
-            mu,
-            lambda: l,
-            lever_a,
-            lever_b,
-            energy,
-            f_a,
-            tau_a: lever_a.cross(&f_a),
-            f_b,
-            tau_b: lever_b.cross(&f_b),
-            iterations: sol.iterations,
+            mu: c.mu,
+            lambda: c.lambda,
+            lever_a: c.lever_a.to_vec3(),
+            lever_b: c.lever_b.to_vec3(),
+            energy: c.energy,
+            f_a: c.f_a.to_vec3(),
+            tau_a: c.tau_a.to_vec3(),
+            f_b: c.f_b.to_vec3(),
+            tau_b: c.tau_b.to_vec3(),
+            iterations: c.iterations as u32,
         }
     }
 }
 
 /// Contact of two spheroids (fast path); `r = r_B - r_A` (for instance a minimum image).
-/// `None` only with `reject_separated` for a pair that does not overlap.
+/// `None` only with `reject_separated` for a pair that does not overlap. This is
+/// [`kernel::contact_spheroids`] on `f64`.
 pub fn contact_spheroids(
     r: &Vec3,
     a: &SpheroidFrame,
@@ -127,9 +160,15 @@ pub fn contact_spheroids(
     k_e: Real,
     opts: ContactOptions,
 ) -> Option<Contact> {
-    let sol = spheroid::solve(r, a, b, opts)?;
-    let lever_a = a.apply_inverse_belonging(&sol.y) * (1.0 - sol.lambda);
-    Some(Contact::from_solution(r, &sol, lever_a, k_e))
+    let c = kernel::contact_spheroids(
+        &Vec3L::from_vec3(r),
+        &a.lanes(),
+        &b.lanes(),
+        k_e,
+        spheroid::lane_guess(&opts),
+        opts.reject_separated,
+    )?;
+    Some(Contact::from_lanes(&c))
 }
 
 /// Contact of two general ellipsoids; `r = r_B - r_A`.

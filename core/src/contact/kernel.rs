@@ -1,0 +1,423 @@
+//! The pair kernel, written once over a [`Lane`]: with `L = f64` it is the scalar kernel of
+//! every backend (through [`super::contact_spheroids`], [`super::solve::maximise`] and
+//! [`crate::force::pair_force`]); with a SIMD lane type it solves `L::LANES` pairs at once.
+//! The two cannot drift apart because they are the same code.
+//!
+//! * [`maximise`]: the safeguarded, bracketed Newton iteration of [`super::solve`], per lane.
+//!   Lanes converge at different iterations, so nothing branches on a lane's data: every rule
+//!   is a mask, and a lane that has stopped (converged, rejected, or bracket at round-off) is
+//!   *frozen*: its `x`, bracket and step history are no longer written, since the bracket
+//!   logic would otherwise move a converged lane off its root. The loop runs while any lane
+//!   is active and at most [`MAX_ITERATIONS`] times, so every lane does a bounded number of
+//!   evaluations, and each lane's count is that of the scalar iteration on its own.
+//! * [`solve_spheroids`]: the spheroid fast path (invariants, `g`/`dg`, `G^-1 r`; see
+//!   [`super::spheroid`] for the equations).
+//! * [`assemble`]: `mu`, energy, `f_A`, torques and levers from a converged solve.
+//! * [`pair_terms`], [`virial`]: what a listed pair adds to the forces, torques and virials,
+//!   elastic plus contact dissipation (seed eqs. 1.27-1.28).
+//!
+//! Every expression is in the order of the scalar code it replaced, and lane arithmetic is
+//! exact-rounded without fused multiply-add (see [`super::lane`]), so lane `i` of a SIMD
+//! evaluation has the bits of the `f64` evaluation of pair `i`.
+
+use super::lane::{Lane, LaneMask, Mat3L, Vec3L};
+use super::solve::{MAX_ITERATIONS, STEP_TOLERANCE};
+use crate::math::Real;
+
+/// One evaluation of `g` (a positive multiple of `F'`) per lane.
+#[derive(Clone, Copy, Debug)]
+pub struct EvalL<L: Lane> {
+    /// `g(l)`.
+    pub g: L,
+    /// `g'(l)`.
+    pub dg: L,
+    /// `F(l) >= 1`: the pair does not overlap.
+    pub separated: L::Mask,
+}
+
+/// Result of [`maximise`] per lane.
+#[derive(Clone, Copy, Debug)]
+pub struct Maximum<L: Lane> {
+    /// The maximiser (meaningless in rejected lanes).
+    pub lambda: L,
+    /// Evaluations of `g` this lane took (an integer), at most [`MAX_ITERATIONS`].
+    pub evaluations: L,
+    /// Lanes rejected as separated (given on entry, or `F >= 1` at an iterate).
+    pub rejected: L::Mask,
+}
+
+/// Finds the maximiser in `[0, 1]` per lane, starting from `x0`, by the rules of
+/// [`super::solve`]. Lanes set in `rejected` are frozen from the start; with
+/// `reject_separated`, a lane whose iterate has `F >= 1` is rejected and frozen.
+#[inline(always)]
+pub fn maximise<L: Lane>(
+    mut eval: impl FnMut(L) -> EvalL<L>,
+    x0: L,
+    rejected: L::Mask,
+    reject_separated: bool,
+) -> Maximum<L> {
+    let zero = L::splat(0.0);
+    let one = L::splat(1.0);
+    let tol = L::splat(STEP_TOLERANCE);
+    let (mut lo, mut hi) = (zero, one);
+    // Keep the start strictly inside; NaN guesses fall back to the middle.
+    let inside = x0.gt(L::splat(1e-12)) & x0.lt(L::splat(1.0 - 1e-12));
+    let mut x = L::select(inside, x0, L::splat(0.5));
+    let mut dx_old = one;
+    let mut dx = one;
+    let mut n = zero;
+    let mut rejected = rejected;
+    let mut active = !rejected;
+    let mut iteration = 0;
+    while iteration < MAX_ITERATIONS && active.any() {
+        iteration += 1;
+        let e = eval(x);
+        n = L::select(active, n + one, n);
+        if reject_separated {
+            let r = active & e.separated;
+            rejected = rejected | r;
+            active = active & !r;
+        }
+        // An exact root: stop with `x` as it is.
+        active = active & !e.g.eq(zero);
+        let up = e.g.gt(zero);
+        lo = L::select(active & up, x, lo);
+        hi = L::select(active & !up, x, hi);
+        let step = e.g / e.dg;
+        // Converged: the Newton step is below the tolerance (and may not even move `x`,
+        // which the bracket test below would misread as leaving the bracket).
+        let small = active & step.abs().lt(tol);
+        x = L::select(small, x - step, x);
+        active = active & !small;
+        let newton = x - step;
+        let accept = e.dg.ne(zero)
+            & newton.gt(lo)
+            & newton.lt(hi)
+            & (L::splat(2.0) * e.g).abs().le((dx_old * e.dg).abs());
+        dx_old = L::select(active, dx, dx_old);
+        let next = L::select(accept, newton, L::splat(0.5) * (lo + hi));
+        dx = L::select(active, next - x, dx);
+        x = L::select(active, next, x);
+        // A small bisection step says only that the bracket is small, not that `x` is
+        // accurate: stop on it only once the bracket is at round-off.
+        let stop = (accept & dx.abs().lt(tol)) | (hi - lo).lt(L::splat(4.0 * Real::EPSILON));
+        active = active & !stop;
+    }
+    Maximum { lambda: x, evaluations: n, rejected }
+}
+
+/// A spheroid per lane in the world frame: unit symmetry axis `u`, `a^2` along it, `b^2`
+/// across it (the lane form of [`super::SpheroidFrame`]).
+#[derive(Clone, Copy, Debug)]
+pub struct SpheroidL<L> {
+    /// Unit symmetry axis.
+    pub axis: Vec3L<L>,
+    /// `a^2`.
+    pub a2: L,
+    /// `b^2`.
+    pub b2: L,
+}
+
+impl<L: Lane> SpheroidL<L> {
+    /// Largest semi-axis.
+    #[inline(always)]
+    pub fn bounding_radius(&self) -> L {
+        self.a2.max(self.b2).sqrt()
+    }
+
+    /// `B^-1 v = b^2 v + (a^2 - b^2)(u.v) u`.
+    #[inline(always)]
+    pub fn apply_inverse_belonging(&self, v: &Vec3L<L>) -> Vec3L<L> {
+        v.scale(self.b2) + self.axis.scale((self.a2 - self.b2) * self.axis.dot(v))
+    }
+}
+
+/// The invariants of a pair and the coefficients of `s, p, q` in `l` (see
+/// [`super::spheroid`]).
+#[derive(Clone, Copy, Debug)]
+struct Invariants<L> {
+    rr: L,
+    /// `|u_A x r|^2`, `|u_B x r|^2`.
+    ta: L,
+    tb: L,
+    /// `(r.(u_A x u_B))^2`, `|u_A x u_B|^2`.
+    k: L,
+    e: L,
+    xa: L,
+    xb: L,
+    c: L,
+    ba2: L,
+    ds: L,
+    da: L,
+    db: L,
+}
+
+impl<L: Lane> Invariants<L> {
+    #[inline(always)]
+    fn new(r: &Vec3L<L>, a: &SpheroidL<L>, b: &SpheroidL<L>) -> Self {
+        let w = a.axis.cross(&b.axis);
+        let rw = r.dot(&w);
+        Invariants {
+            rr: r.norm_squared(),
+            ta: a.axis.cross(r).norm_squared(),
+            tb: b.axis.cross(r).norm_squared(),
+            k: rw * rw,
+            e: w.norm_squared(),
+            xa: r.dot(&a.axis),
+            xb: r.dot(&b.axis),
+            c: a.axis.dot(&b.axis),
+            ba2: a.b2,
+            ds: b.b2 - a.b2,
+            da: a.a2 - a.b2,
+            db: b.a2 - b.b2,
+        }
+    }
+
+    /// `g = P'Q - PQ'`, its derivative, and whether `F = P/Q >= 1` at `l`.
+    #[inline(always)]
+    fn eval(&self, l: L) -> EvalL<L> {
+        let Invariants { rr, ta, tb, k, e, ba2, ds, da, db, .. } = *self;
+        let one = L::splat(1.0);
+        let two = L::splat(2.0);
+        let s = ba2 + l * ds;
+        let p = (one - l) * da;
+        let q = l * db;
+        let ptq = p * ta + q * tb;
+        let ptq1 = db * tb - da * ta;
+        let pq = p * q;
+        let pq1 = p * db - q * da;
+        let pq2 = L::splat(-2.0) * da * db;
+        let n0 = s * s * rr + s * ptq + pq * k;
+        let n1 = two * s * ds * rr + ds * ptq + s * ptq1 + pq1 * k;
+        let n2 = two * ds * ds * rr + two * ds * ptq1 + pq2 * k;
+        let sum1 = db - da;
+        let d0 = s * s + s * (p + q) + pq * e;
+        let d1 = two * s * ds + ds * (p + q) + s * sum1 + pq1 * e;
+        let d2 = two * ds * ds + two * ds * sum1 + pq2 * e;
+        let q0 = s * d0;
+        let q1 = ds * d0 + s * d1;
+        let q2 = two * ds * d1 + s * d2;
+        let l0 = l * (one - l);
+        let l1 = one - two * l;
+        let p0 = l0 * n0;
+        let p1 = l1 * n0 + l0 * n1;
+        let p2 = L::splat(-2.0) * n0 + two * l1 * n1 + l0 * n2;
+        // `Q > 0`, so `F = P/Q >= 1` is `P >= Q`: no division.
+        EvalL { g: p1 * q0 - p0 * q1, dg: p2 * q0 - p0 * q2, separated: p0.ge(q0) }
+    }
+
+    /// `G(l)^-1 r` by the Woodbury identity.
+    #[inline(always)]
+    fn g_inverse_r(&self, l: L, r: &Vec3L<L>, ua: &Vec3L<L>, ub: &Vec3L<L>) -> Vec3L<L> {
+        let s = self.ba2 + l * self.ds;
+        let p = (L::splat(1.0) - l) * self.da;
+        let q = l * self.db;
+        let det = s * s + s * (p + q) + p * q * self.e;
+        let alpha_a = p * ((s + q) * self.xa - q * self.c * self.xb) / det;
+        let alpha_b = q * ((s + p) * self.xb - p * self.c * self.xa) / det;
+        (*r - ua.scale(alpha_a) - ub.scale(alpha_b)).div(s)
+    }
+}
+
+/// Lanes whose bounding spheres, of radii `bound_a` and `bound_b` (each body's
+/// [`SpheroidL::bounding_radius`]), are disjoint: such a pair cannot overlap.
+#[inline(always)]
+pub fn bounding_spheres_apart<L: Lane>(r: &Vec3L<L>, bound_a: L, bound_b: L) -> L::Mask {
+    let s = bound_a + bound_b;
+    r.norm_squared().ge(s * s)
+}
+
+/// A converged solve per lane.
+#[derive(Clone, Copy, Debug)]
+pub struct SolutionL<L: Lane> {
+    /// `lambda = argmax F`.
+    pub lambda: L,
+    /// `G(lambda)^-1 r`.
+    pub y: Vec3L<L>,
+    /// Evaluations of `g` (an integer).
+    pub iterations: L,
+    /// Lanes rejected as separated (their other fields are meaningless).
+    pub rejected: L::Mask,
+}
+
+/// Solves for `lambda` between two spheroids per lane; `r = r_B - r_A`. `guess` is the
+/// starting `lambda` per lane, NaN for the sphere-equivalent cold start. With
+/// `reject_separated`, lanes whose bounding spheres are apart or whose `F` reaches 1 are
+/// rejected; `None` when every lane is.
+#[inline(always)]
+pub fn solve_spheroids<L: Lane>(
+    r: &Vec3L<L>,
+    a: &SpheroidL<L>,
+    b: &SpheroidL<L>,
+    guess: L,
+    reject_separated: bool,
+) -> Option<SolutionL<L>> {
+    let apart = if reject_separated {
+        bounding_spheres_apart(r, a.bounding_radius(), b.bounding_radius())
+    } else {
+        L::Mask::from_bool(false)
+    };
+    if apart.all() {
+        return None;
+    }
+    let inv = Invariants::new(r, a, b);
+    let cold = guess.is_nan();
+    let x0 = if cold.any() {
+        // Sphere-equivalent start `rho_A / (rho_A + rho_B)`, `rho^2 = rhat^T B^-1 rhat`.
+        let rr = inv.rr.max(L::splat(Real::MIN_POSITIVE));
+        let ra = (a.b2 + inv.da * inv.xa * inv.xa / rr).sqrt();
+        let rb = (b.b2 + inv.db * inv.xb * inv.xb / rr).sqrt();
+        L::select(cold, ra / (ra + rb), guess)
+    } else {
+        guess
+    };
+    let m = maximise(|l| inv.eval(l), x0, apart, reject_separated);
+    if m.rejected.all() {
+        return None;
+    }
+    Some(SolutionL {
+        lambda: m.lambda,
+        y: inv.g_inverse_r(m.lambda, r, &a.axis, &b.axis),
+        iterations: m.evaluations,
+        rejected: m.rejected,
+    })
+}
+
+/// Geometry, energy, forces and torques of a pair per lane (the lane form of
+/// [`super::Contact`]).
+#[derive(Clone, Copy, Debug)]
+pub struct ContactL<L: Lane> {
+    /// Perram-Wertheim rescaling factor (`< 1`: overlap).
+    pub mu: L,
+    /// Maximiser of `F`.
+    pub lambda: L,
+    /// `r_C - r_A`.
+    pub lever_a: Vec3L<L>,
+    /// `r_C - r_B`.
+    pub lever_b: Vec3L<L>,
+    /// Overlap energy (0 where `mu >= 1`).
+    pub energy: L,
+    /// Elastic force on A (0 where `mu >= 1`).
+    pub f_a: Vec3L<L>,
+    /// Elastic torque on A about its centre.
+    pub tau_a: Vec3L<L>,
+    /// Elastic force on B.
+    pub f_b: Vec3L<L>,
+    /// Elastic torque on B about its centre.
+    pub tau_b: Vec3L<L>,
+    /// Evaluations of the `lambda` solve.
+    pub iterations: L,
+    /// Lanes rejected as separated (their other fields are meaningless).
+    pub rejected: L::Mask,
+}
+
+/// The contact from a converged solve (`lambda`, `y = G^-1 r`) and the lever
+/// `lever_a = (1-lambda) B_A^-1 y`; see [`super`] for the equations.
+#[inline(always)]
+pub fn assemble<L: Lane>(
+    r: &Vec3L<L>,
+    lambda: L,
+    y: &Vec3L<L>,
+    lever_a: Vec3L<L>,
+    k_e: L,
+    iterations: L,
+    rejected: L::Mask,
+) -> ContactL<L> {
+    let one = L::splat(1.0);
+    let l = lambda;
+    let ll = l * (one - l);
+    let mu = (ll * r.dot(y)).sqrt();
+    let lever_b = lever_a - *r;
+    let overlap = mu.lt(one);
+    let om = one - mu;
+    let energy = L::select(overlap, L::splat(0.5) * k_e * om * om, L::splat(0.0));
+    let f_a = Vec3L::select(overlap, &y.scale(-k_e * om * ll / mu), &Vec3L::zeros());
+    let f_b = -f_a;
+    ContactL {
+        mu,
+        lambda: l,
+        lever_a,
+        lever_b,
+        energy,
+        f_a,
+        tau_a: lever_a.cross(&f_a),
+        f_b,
+        tau_b: lever_b.cross(&f_b),
+        iterations,
+        rejected,
+    }
+}
+
+/// Contact of two spheroids per lane; `r = r_B - r_A`, `guess` NaN for a cold start. `None`
+/// only with `reject_separated` when every lane is rejected.
+#[inline(always)]
+pub fn contact_spheroids<L: Lane>(
+    r: &Vec3L<L>,
+    a: &SpheroidL<L>,
+    b: &SpheroidL<L>,
+    k_e: L,
+    guess: L,
+    reject_separated: bool,
+) -> Option<ContactL<L>> {
+    let sol = solve_spheroids(r, a, b, guess, reject_separated)?;
+    let lever_a = a.apply_inverse_belonging(&sol.y).scale(L::splat(1.0) - sol.lambda);
+    Some(assemble(r, sol.lambda, &sol.y, lever_a, k_e, sol.iterations, sol.rejected))
+}
+
+/// Velocities of a pair per lane, for contact dissipation.
+#[derive(Clone, Copy, Debug)]
+pub struct MotionL<L> {
+    /// Velocity of `i`.
+    pub v_i: Vec3L<L>,
+    /// Angular velocity of `i`.
+    pub omega_i: Vec3L<L>,
+    /// Velocity of the minimum image of `j` (Lees-Edwards shifted).
+    pub v_j: Vec3L<L>,
+    /// Angular velocity of `j`.
+    pub omega_j: Vec3L<L>,
+}
+
+/// What an overlapping pair `(i, j)` contributes, per lane (the lane form of
+/// [`crate::force::PairForce`] without energy and `mu`; the virials are [`virial`] of the two
+/// forces).
+#[derive(Clone, Copy, Debug)]
+pub struct PairTermsL<L> {
+    /// Total force on `i` (on `j`: minus this).
+    pub f_i: Vec3L<L>,
+    /// Torque on `i` about its centre.
+    pub tau_i: Vec3L<L>,
+    /// Torque on `j` about its centre.
+    pub tau_j: Vec3L<L>,
+    /// The contact-dissipation force on `i` (`None` without dissipation).
+    pub f_dis: Option<Vec3L<L>>,
+}
+
+/// Forces and torques of a pair from its contact (A = `i`, B = `j`, `r = r_j - r_i`), with
+/// contact dissipation `f = -k_d (v_i^C - v_j^C)` at the contact point when `dissipation` is
+/// given as `(motion, k_d)`.
+#[inline(always)]
+pub fn pair_terms<L: Lane>(
+    c: &ContactL<L>,
+    dissipation: Option<(&MotionL<L>, L)>,
+) -> PairTermsL<L> {
+    let mut f_i = c.f_a;
+    let mut tau_i = c.tau_a;
+    let mut tau_j = c.tau_b;
+    let mut f_dis = None;
+    if let Some((m, k_d)) = dissipation {
+        let v_i = m.v_i + m.omega_i.cross(&c.lever_a);
+        let v_j = m.v_j + m.omega_j.cross(&c.lever_b);
+        let f = (v_i - v_j).scale(-k_d);
+        f_i = f_i + f;
+        tau_i = tau_i + c.lever_a.cross(&f);
+        tau_j = tau_j - c.lever_b.cross(&f);
+        f_dis = Some(f);
+    }
+    PairTermsL { f_i, tau_i, tau_j, f_dis }
+}
+
+/// The pair's virial `r_ij f^T` (`r_ij = -r = r_i - r_j`) of a force `f` on `i`.
+#[inline(always)]
+pub fn virial<L: Lane>(r: &Vec3L<L>, f: &Vec3L<L>) -> Mat3L<L> {
+    (-*r).outer(f)
+}
