@@ -595,6 +595,9 @@ pub struct PlotTableArgs {
     /// Keep only rows with this aspect ratio.
     #[arg(long)]
     pub alpha: Option<f64>,
+    /// Orientation plots: the shear rate to show [the lowest in the table].
+    #[arg(long = "shear-rate")]
+    pub shear_rate: Option<f64>,
 }
 
 /// Runs `spherojam plot-table`: one colour per shear rate (or per aspect ratio when the table
@@ -619,6 +622,29 @@ pub fn run_plot_table(a: &PlotTableArgs) -> Result<(), CliError> {
             CsvTable { rows, ..t }
         }
         None => t,
+    };
+    // Orientation plots four quantities: one shear rate (the lowest unless --shear-rate), so
+    // that each quantity keeps one colour.
+    let t = if a.kind == "orientation" {
+        let c = t.col("shear_rate")?;
+        let mut rates: Vec<f64> = t.rows.iter().filter_map(|r| r[c].parse::<f64>().ok()).collect();
+        rates.sort_by(f64::total_cmp);
+        let want = a.shear_rate.or(rates.first().copied()).unwrap_or(0.0);
+        let rows: Vec<Vec<String>> = t
+            .rows
+            .iter()
+            .filter(|r| r[c].parse::<f64>().is_ok_and(|x| (x - want).abs() <= 1e-12 * want.abs()))
+            .cloned()
+            .collect();
+        if rows.is_empty() {
+            return Err(CliError::Input(format!(
+                "no rows with shear_rate = {want} in {}",
+                a.table.display()
+            )));
+        }
+        CsvTable { rows, ..t }
+    } else {
+        t
     };
     let (phi, g, alpha) = (t.num("phi")?, t.num("shear_rate")?, t.num("alpha")?);
     let mut rates = g.clone();
@@ -667,7 +693,10 @@ pub fn run_plot_table(a: &PlotTableArgs) -> Result<(), CliError> {
             s.extend(quantity("o_vorticity", "O_vorticity, ")?);
             s.extend(quantity("S2", "S2, ")?);
             PlotSpec {
-                title: "Orientational order".into(),
+                title: format!(
+                    "Orientational order, gamma_dot = {:.2e}",
+                    g.first().copied().unwrap_or(0.0)
+                ),
                 x_label: "phi".into(),
                 y_label: "O_k = <(u.e_k)^2>, S2".into(),
                 log_x: false,
