@@ -3,7 +3,6 @@ use super::*;
 use crate::math::sqrt;
 use crate::rng::Xoshiro256pp;
 use levenberg_marquardt::LeastSquaresProblem;
-use std::eprintln;
 
 // Truth of the synthetic tables, in the seed's conventions (h < 0).
 const PHI_J: Real = 0.645;
@@ -61,7 +60,6 @@ fn mean(values: &[Real]) -> Real {
 
 fn check_ratio(what: &str, errors: &[Real], values: &[Real]) {
     let ratio = mean(errors) / spread(values);
-    eprintln!("{what}: mean resampled error / spread over draws = {ratio:.3}");
     assert!((0.7..=1.3).contains(&ratio), "{what}: error/spread = {ratio}");
 }
 
@@ -113,17 +111,6 @@ fn analytic_jacobians_match_numerical_ones() {
 fn collapse_recovers_the_synthetic_truth() {
     let pts = collapse_table(11);
     let fit = collapse(&pts, &CollapseOptions::default()).unwrap();
-    eprintln!(
-        "collapse: phi_J {:?} q {:?} h {:?} beta {:?} (truth beta {}) chi2/dof {:.3} points {}",
-        fit.phi_j,
-        fit.q,
-        fit.h,
-        fit.beta,
-        truth_beta(),
-        fit.stats.chi2_per_dof,
-        fit.stats.points
-    );
-    eprintln!("collapse: a {:?}", fit.a);
     assert_eq!(fit.stats.points, pts.len());
     assert_eq!(fit.stats.dof, pts.len() - 9);
     assert_eq!(fit.stats.refits + fit.stats.failed_refits, 100);
@@ -157,9 +144,7 @@ fn collapse_errors_match_the_spread_over_noise_draws() {
         }
         chi.push(fit.stats.chi2_per_dof);
     }
-    eprintln!("collapse: mean chi2/dof over draws {:.3}", mean(&chi));
     for (k, what) in ["phi_J", "q", "h", "beta"].iter().enumerate() {
-        eprintln!("collapse {what}: mean over draws {:.5}", mean(&vals[k]));
         check_ratio(what, &errs[k], &vals[k]);
     }
 }
@@ -216,10 +201,6 @@ fn mapping_guess() -> MappingOptions {
 fn mapping_recovers_the_synthetic_truth() {
     let pts = mapping_table(21);
     let fit = mapping(&pts, &mapping_guess()).unwrap();
-    eprintln!(
-        "mapping: A {:?} c {:?} w {:?} beta {:?} phi_J {:?} chi2/dof {:.3}",
-        fit.a, fit.c, fit.w, fit.beta, fit.phi_j, fit.stats.chi2_per_dof
-    );
     within("A", fit.a, MA, 2.0);
     within("c", fit.c, MC, 2.0);
     within("w", fit.w, MW, 2.0);
@@ -251,7 +232,6 @@ fn mapping_errors_match_the_spread_over_noise_draws() {
         }
         chi.push(fit.stats.chi2_per_dof);
     }
-    eprintln!("mapping: mean chi2/dof over draws {:.3}", mean(&chi));
     for (k, what) in ["A", "c", "w", "beta", "phi_J"].iter().enumerate() {
         check_ratio(what, &errs[k], &vals[k]);
     }
@@ -276,10 +256,6 @@ fn relaxation_table(seed: u64) -> Vec<Point> {
 fn relaxation_recovers_the_synthetic_truth() {
     let pts = relaxation_table(31);
     let fit = relaxation(&pts, &RelaxationOptions::default()).unwrap();
-    eprintln!(
-        "relaxation: A {:?} beta {:?} phi_J {:?} chi2/dof {:.3}",
-        fit.a, fit.beta, fit.phi_j, fit.stats.chi2_per_dof
-    );
     within("A", fit.a, TA, 2.0);
     within("beta", fit.beta, TBETA, 2.0);
     within("phi_J", fit.phi_j, PHI_J, 2.0);
@@ -305,7 +281,6 @@ fn relaxation_errors_match_the_spread_over_noise_draws() {
         }
         chi.push(fit.stats.chi2_per_dof);
     }
-    eprintln!("relaxation: mean chi2/dof over draws {:.3}", mean(&chi));
     for (k, what) in ["A", "beta", "phi_J"].iter().enumerate() {
         check_ratio(what, &errs[k], &vals[k]);
     }
