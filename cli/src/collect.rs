@@ -20,7 +20,7 @@ pub struct CollectArgs {
 }
 
 /// Steady-state quantities of `summary.json`, in table order.
-pub const QUANTITIES: [&str; 16] = [
+pub const QUANTITIES: [&str; 15] = [
     "p",
     "sigma",
     "energy",
@@ -36,14 +36,13 @@ pub const QUANTITIES: [&str; 16] = [
     "p_el_over_p",
     "p2_contacts",
     "rotation_rate",
-    "samples",
 ];
 
 /// Header of the table.
 pub fn header() -> String {
     let mut h =
         String::from("dir,protocol,n,phi,alpha,shear_rate,seed,ke,kd,dissipation,dynamics,dt");
-    for q in QUANTITIES.iter().take(QUANTITIES.len() - 1) {
+    for q in QUANTITIES.iter() {
         let _ = write!(h, ",{q},{q}_err");
     }
     h.push_str(",samples,tau,tau_err,tau_diss,tau_diss_err");
@@ -112,7 +111,7 @@ pub fn row(dir: &Path) -> Result<Option<String>, CliError> {
         c.dt
     );
     let ss = &s["steady_state"];
-    for q in QUANTITIES.iter().take(QUANTITIES.len() - 1) {
+    for q in QUANTITIES.iter() {
         let _ = write!(r, ",{},{}", num(&ss[q]["mean"]), num(&ss[q]["error"]));
     }
     let rel = &s["relaxation"];
