@@ -136,6 +136,8 @@ pub struct Simulation {
     pred: State,
     pred_forces: ForceOutput,
     wraps: Vec<i32>,
+    /// Accelerations at the start of the step (predictor), reused by the corrector.
+    acc0: Vec<(Vec3, Vec3)>,
     /// Steps taken.
     pub step: u64,
     /// Simulation time.
@@ -189,6 +191,7 @@ impl Simulation {
             pred,
             pred_forces: ForceOutput::default(),
             wraps: Vec::new(),
+            acc0: Vec::new(),
             step: 0,
             time: 0.0,
             strain_base: strain,
@@ -323,6 +326,7 @@ impl Simulation {
         // Predictor at t + dt.
         self.sys.boxx.set_strain(self.strain_at(self.step + 1));
         self.wraps.clear();
+        self.acc0.clear();
         self.pred.clone_from(&self.state);
         for i in 0..n {
             let s = &self.state;
@@ -340,6 +344,7 @@ impl Simulation {
                 );
                 p.vel[i] = s.vel[i] + a * dt;
                 p.omega[i] = s.omega[i] + al * dt;
+                self.acc0.push((a, al));
             }
             let k = self.sys.boxx.wrap(&mut p.pos[i], &mut p.vel[i]);
             self.wraps.push(k);
@@ -378,13 +383,7 @@ impl Simulation {
                 s.vel[i] = v1;
                 s.omega[i] = w1;
             } else {
-                let (a0, al0) = accelerations(
-                    sp,
-                    s.quat[i],
-                    &s.omega[i],
-                    &self.forces.force[i],
-                    &self.forces.torque[i],
-                );
+                let (a0, al0) = self.acc0[i];
                 let p = &self.pred;
                 let (a1, al1) = accelerations(
                     sp,
