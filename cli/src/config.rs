@@ -4,11 +4,11 @@
 
 use crate::error::CliError;
 use serde::{Deserialize, Serialize};
+use spherojam_core::Ellipsoid;
 use spherojam_core::force::{Dissipation, Model};
 use spherojam_core::integrate::{DEFAULT_DT, Dynamics, max_stable_dt};
 use spherojam_core::neighbor::DEFAULT_SKIN;
 use spherojam_core::setup::Mixture;
-use spherojam_core::{Ellipsoid, Vec3};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -526,7 +526,6 @@ impl RunConfig {
                 c.dt, c.ke, c.kd
             )));
         }
-        let _ = Vec3::zeros();
         Ok(Resolved {
             config: RunConfig { transient: Some(transient), ..c.clone() },
             protocol,

@@ -313,7 +313,6 @@ fn execute(
     let mut last_ck_step = sim.step;
     let mut last_ck_time = Instant::now();
     let mut first = true;
-    let mut last_sample_step = None;
     let fail = |e: spherojam_core::simulation::SimError| {
         CliError::Input(format!("{e}; the last good checkpoint is in {}", dir.display()))
     };
@@ -347,7 +346,6 @@ fn execute(
         if step % c.sample_every == 0 || stop {
             let s = sim.sample();
             write_row(&mut ts, &s).map_err(werr(&ts_path))?;
-            last_sample_step = Some(step);
             progress.update(step, s.strain, s.p());
             if relax && step > shear_steps && (s.p() < c.relax_p_stop || !s.p().is_finite()) {
                 stop = true;
@@ -362,7 +360,6 @@ fn execute(
         }
         sim.step().map_err(fail)?;
     }
-    let _ = last_sample_step;
     // The final state as the last frame (unless it was just written).
     if c.snapshot_every == 0 || sim.step % c.snapshot_every != 0 {
         sn.write_all(xyz::frame(&sim.sys, &sim.state, sim.time, sim.step).as_bytes())

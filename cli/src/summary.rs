@@ -5,9 +5,9 @@
 
 use crate::error::CliError;
 use serde_json::{Map, Value, json};
+use spherojam_core::Mat3;
 use spherojam_core::analysis::{BlockEstimate, block_average, line_fit};
-use spherojam_core::observe::{Sample, largest_eigen};
-use spherojam_core::{Mat3, Vec3};
+use spherojam_core::observe::largest_eigen;
 use std::path::Path;
 
 /// The columns of a time series, by name.
@@ -94,7 +94,6 @@ fn ratio(a: &[f64], b: &[f64]) -> BlockEstimate {
 
 /// Computes the summary. `transient`: strain skipped; relax fit window `(p_min, p_max)`.
 pub fn summarize(table: &Table, protocol: &str, transient: f64, fit: Option<(f64, f64)>) -> Value {
-    let _ = Sample::COLUMNS;
     let rate_col = table.column("shear_rate", &(0..table.len()).collect::<Vec<_>>());
     let strain_col = table.column("strain", &(0..table.len()).collect::<Vec<_>>());
     let steady: Vec<usize> =
@@ -139,7 +138,6 @@ pub fn summarize(table: &Table, protocol: &str, transient: f64, fit: Option<(f64
             .collect();
         let e = block_average(&proj);
         q.insert("S2".into(), json!({"mean": s2, "error": e.error, "block_size": e.block_size, "blocks": e.blocks, "director": [dir.x, dir.y, dir.z]}));
-        let _ = Vec3::zeros();
     }
     let mut out = Map::new();
     out.insert("protocol".into(), json!(protocol));

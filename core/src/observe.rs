@@ -13,7 +13,7 @@
 //! (1/2 for a free sphere; NaN without shear). Contact number `z = 2 N_c / N`, and without
 //! rattlers (particles with fewer than [`RATTLER_MIN_CONTACTS`] contacts, removed iteratively).
 
-use crate::force::{ForceOutput, ForceTotals, System};
+use crate::force::{ForceTotals, System};
 use crate::integrate::Dynamics;
 use crate::math::{Mat3, Real, Vec3};
 use crate::neighbor::NeighborList;
@@ -229,11 +229,11 @@ pub fn largest_eigen(m: &Mat3) -> (Real, Vec3) {
     (e.eigenvalues[k], v)
 }
 
-/// Measures every observable of `state` (forces from the same state).
+/// Measures every observable of `state`; `totals` and the list's contact state must come from
+/// a force evaluation of the same state.
 pub fn measure(
     sys: &System,
     state: &State,
-    forces: &ForceOutput,
     totals: &ForceTotals,
     list: &NeighborList,
     time: Real,
@@ -274,7 +274,6 @@ pub fn measure(
         p2 += 1.5 * c * c - 0.5;
     }
     debug_assert_eq!(contacts.len(), totals.n_contacts);
-    let _ = forces;
     let (z_nr, rattler_fraction) = contacts_without_rattlers(n, &contacts);
     let p_kin = p_kin / vol;
     let p_el = totals.virial_el / vol;

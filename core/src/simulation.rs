@@ -301,15 +301,7 @@ impl Simulation {
     /// Observables of the current state.
     pub fn sample(&mut self) -> Sample {
         self.ensure_forces();
-        measure(
-            &self.sys,
-            &self.state,
-            &self.forces,
-            &self.totals,
-            &self.list,
-            self.time,
-            self.dynamics,
-        )
+        measure(&self.sys, &self.state, &self.totals, &self.list, self.time, self.dynamics)
     }
 
     /// One Heun step.
