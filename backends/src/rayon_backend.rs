@@ -7,8 +7,8 @@
 
 use rayon::prelude::*;
 use spherojam_core::force::{
-    EllipsoidFrames, ForceBackend, ForceOutput, ForceTotals, Frames, PairForce, SpheroidFrames,
-    System, pair_force, serial_pairs,
+    EllipsoidFrames, ForceBackend, ForceOutput, ForceTotals, Frames, PairForce, SerialBackend,
+    SpheroidFrames, System, pair_force,
 };
 use spherojam_core::lees_edwards::LeesEdwards;
 use spherojam_core::neighbor::{NeighborList, PairEntry};
@@ -60,6 +60,8 @@ impl Incidence {
 #[derive(Debug)]
 pub struct RayonBackend {
     pool: rayon::ThreadPool,
+    /// The small-system path (and the reference this backend reproduces).
+    serial: SerialBackend,
     spheroids: SpheroidFrames,
     ellipsoids: EllipsoidFrames,
     results: Vec<Option<PairForce>>,
@@ -73,6 +75,7 @@ impl RayonBackend {
             rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("thread pool");
         RayonBackend {
             pool,
+            serial: SerialBackend::new(),
             spheroids: SpheroidFrames::default(),
             ellipsoids: EllipsoidFrames::default(),
             results: Vec::new(),
@@ -162,17 +165,11 @@ impl ForceBackend for RayonBackend {
         list: &mut NeighborList,
         out: &mut ForceOutput,
     ) -> ForceTotals {
+        if list.pairs().len() < PARALLEL_MIN_PAIRS {
+            return self.serial.compute(sys, state, list, out);
+        }
         out.reset(state.len());
         let spheroids = sys.species.all_spheroids();
-        if list.pairs().len() < PARALLEL_MIN_PAIRS {
-            return if spheroids {
-                self.spheroids.prepare(&sys.species, state);
-                serial_pairs(&self.spheroids, sys, state, list.pairs_mut(), out)
-            } else {
-                self.ellipsoids.prepare(&sys.species, state);
-                serial_pairs(&self.ellipsoids, sys, state, list.pairs_mut(), out)
-            };
-        }
         self.incidence.update(list, state.len());
         let RayonBackend { pool, spheroids: sf, ellipsoids: ef, results, incidence, .. } = self;
         pool.install(|| {
