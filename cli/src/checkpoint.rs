@@ -4,19 +4,22 @@
 //! Layout (little endian): magic `SPHJCKPT`, format version `u32`, payload length `u64`,
 //! payload, FNV-1a 64 checksum of the payload `u64`. The payload holds the resolved
 //! configuration (TOML text), the byte lengths of the output files at the checkpoint, the run
-//! counters and every bit of the state and the neighbour list.
+//! counters, every bit of the state and the neighbour list, and the forces the next step
+//! starts from (version 2; inertial runs evaluate them with predicted velocities, so they are
+//! part of the state).
 
 use crate::error::CliError;
+use spherojam_core::force::{ForceOutput, ForceTotals};
 use spherojam_core::neighbor::{ListState, PairEntry};
 use spherojam_core::simulation::Snapshot;
 use spherojam_core::state::State;
-use spherojam_core::{Quat, Vec3};
+use spherojam_core::{Mat3, Quat, Vec3};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
 const MAGIC: &[u8; 8] = b"SPHJCKPT";
 /// Format version of the checkpoint files.
-pub const VERSION: u32 = 1;
+pub const VERSION: u32 = 2;
 /// File name of the newest checkpoint.
 pub const LATEST: &str = "checkpoint.bin";
 /// File name of the one before.
@@ -121,6 +124,20 @@ pub fn encode(c: &Checkpoint) -> Vec<u8> {
     w.u64(s.list.ref_pos.len() as u64);
     s.list.ref_pos.iter().for_each(|p| w.v3(p));
     w.f64(s.list.ref_strain);
+    w.u64(s.forces.is_some() as u64);
+    if let Some((f, t)) = &s.forces {
+        w.u64(f.force.len() as u64);
+        for i in 0..f.force.len() {
+            w.v3(&f.force[i]);
+            w.v3(&f.torque[i]);
+            w.u64(f.contacts[i] as u64);
+        }
+        w.f64(t.energy);
+        t.virial_el.iter().chain(t.virial_dis.iter()).for_each(|&x| w.f64(x));
+        w.u64(t.n_contacts as u64);
+        w.f64(t.max_overlap);
+        w.u64(((t.deepest_pair.0 as u64) << 32) | t.deepest_pair.1 as u64);
+    }
     let payload = w.0;
     let mut out = Vec::with_capacity(payload.len() + 28);
     out.extend_from_slice(MAGIC);
@@ -200,6 +217,36 @@ pub fn decode(data: &[u8], what: &Path) -> Result<Checkpoint, CliError> {
         let k = r.len(len / 8)?;
         let ref_pos = (0..k).map(|_| r.v3()).collect::<Option<Vec<_>>>()?;
         let ref_strain = r.f64()?;
+        let forces = match r.u64()? {
+            0 => None,
+            1 => {
+                let n = r.len(len / 8)?;
+                let mut f = ForceOutput::default();
+                for _ in 0..n {
+                    f.force.push(r.v3()?);
+                    f.torque.push(r.v3()?);
+                    f.contacts.push(u32::try_from(r.u64()?).ok()?);
+                }
+                let energy = r.f64()?;
+                let mut m = [0.0; 18];
+                for x in &mut m {
+                    *x = r.f64()?;
+                }
+                let n_contacts = r.u64()? as usize;
+                let max_overlap = r.f64()?;
+                let ij = r.u64()?;
+                let t = ForceTotals {
+                    energy,
+                    virial_el: Mat3::from_column_slice(&m[..9]),
+                    virial_dis: Mat3::from_column_slice(&m[9..]),
+                    n_contacts,
+                    max_overlap,
+                    deepest_pair: ((ij >> 32) as u32, ij as u32),
+                };
+                Some((f, t))
+            }
+            _ => return None,
+        };
         Some(Checkpoint {
             config_toml,
             timeseries_len,
@@ -213,6 +260,7 @@ pub fn decode(data: &[u8], what: &Path) -> Result<Checkpoint, CliError> {
                 shear_rate,
                 strain_base,
                 step_base,
+                forces,
             },
         })
     };

@@ -1,17 +1,30 @@
-//! Time integration: Heun's method (Euler predictor, trapezoidal corrector), second order in
-//! `dt`, suited to the velocity-dependent forces of CD and RD.
+//! Time integration.
 //!
 //! * **Inertial** (CD or RD): `m dv/dt = f`, `dr/dt = v`; rigid-body rotation with the
-//!   world-frame angular velocity, `I_w domega/dt = tau - omega x (I_w omega)`,
-//!   `I_w = R I_body R^T`, and `dq/dt = (1/2) [0, omega] q`. The predictor uses the masses
-//!   (ERRATA item 5). Quaternions are renormalised after every update.
+//!   world-frame angular momentum `L = I_w omega`, `dL/dt = tau`, `I_w = R I_body R^T`.
+//!   Velocity Verlet with **one force evaluation per step**:
+//!   1. half kick `v += (dt/2) f/m`, `L += (dt/2) tau`;
+//!   2. drift `r += dt v` and free rotation of the body for `dt` with [`free_rotation`]
+//!      (the symmetric splitting of Dullweber, Leimkuhler and McLachlan, J. Chem. Phys. 107,
+//!      5840 (1997): exact rotations about the body axes, `L` conserved to round-off, |q| = 1);
+//!   3. forces at the new positions and orientations, with the velocities *predicted* by the
+//!      old forces, `v + (dt/2) f/m` and the same for `L` (contact dissipation and reservoir
+//!      drag depend on velocities; the prediction is accurate to `O(dt^2)`, which keeps the
+//!      scheme second order; with `k_d = 0` it is exactly Stoermer-Verlet, symplectic);
+//!   4. second half kick with the new forces.
+//!
+//!   The forces of the state after a step are those of step 3 and are reused by the next
+//!   step, so a sample's dissipative stress is that of the predicted velocities (the
+//!   convention of LAMMPS and HOOMD-blue for velocity-dependent pair forces); it differs from
+//!   the stress at the final velocities by `O(dt^2)`. The predictor uses the masses (ERRATA
+//!   item 5).
 //! * **Overdamped RD** (`m -> 0`): the velocities follow from force balance with the reservoir,
 //!   `v = gamma_dot y e_x + f_el / k_d`, `omega = K^-1 (gamma_dot (0, S_yz, -S_yy) + tau_el / k_d)`
-//!   (see [`crate::force::reservoir_drag`]), and Heun's method integrates `r` and `q`.
-//!
-//! Positions are wrapped through the Lees-Edwards boundary only for force evaluations; the
-//! trapezoidal average always uses unwrapped predictor velocities, so a crossing particle keeps
-//! second-order accuracy.
+//!   (see [`crate::force::reservoir_drag`]), and Heun's method (Euler predictor, trapezoidal
+//!   corrector, two force evaluations per step) integrates `r` and `q`. Positions are wrapped
+//!   through the Lees-Edwards boundary only for force evaluations; the trapezoidal average
+//!   always uses unwrapped predictor velocities, so a crossing particle keeps second-order
+//!   accuracy.
 
 use crate::force::Dissipation;
 use crate::math::{Mat3, Real, Vec3};
@@ -60,7 +73,7 @@ impl core::str::FromStr for Dynamics {
 /// stable and accurate by the engine tests.
 pub const DEFAULT_DT: Real = 0.05;
 
-/// A conservative upper bound for a stable time step of Heun's method, for a particle held by
+/// A conservative upper bound for a stable time step of the integrators, for a particle held by
 /// up to 12 contacts of the stiffest pair (`k = k_e / (2 b_min)^2`, `b_min` the smallest
 /// semi-axis): oscillation frequencies times `dt` at most 1 (translation `sqrt(2 z k / m)`,
 /// rotation about body axis `k` `sqrt(z k rho_k^2 / I_k)` with `rho_k` the largest distance of
@@ -97,22 +110,44 @@ pub fn max_stable_dt(
     1.0 / rate
 }
 
-/// Linear and angular acceleration of an inertial particle.
+/// Body-frame angular momentum `I_body R^T omega` of a particle with orientation `rot`.
 #[inline]
-pub fn accelerations(
-    sp: &Species,
-    q: Quat,
-    omega: &Vec3,
-    force: &Vec3,
-    torque: &Vec3,
-) -> (Vec3, Vec3) {
-    // Euler's equations in the body frame, where the inertia tensor is diagonal:
-    // I alpha_b = tau_b - omega_b x (I omega_b), then back to the world frame.
-    let rot = q.to_matrix();
-    let (wb, tb) = (rot.tr_mul(omega), rot.tr_mul(torque));
-    let iw = sp.inertia.component_mul(&wb);
-    let alpha_b = (tb - wb.cross(&iw)).component_div(&sp.inertia);
-    (force / sp.mass, rot * alpha_b)
+pub fn body_momentum(sp: &Species, rot: &Mat3, omega: &Vec3) -> Vec3 {
+    sp.inertia.component_mul(&rot.tr_mul(omega))
+}
+
+/// World-frame angular velocity `R I_body^-1 L_body`.
+#[inline]
+pub fn angular_velocity(sp: &Species, rot: &Mat3, l_body: &Vec3) -> Vec3 {
+    rot * l_body.component_div(&sp.inertia)
+}
+
+/// Torque-free rotation of a rigid body for a time `h`: `q` (body to world) and the
+/// body-frame angular momentum `l` (principal moments `inertia`) after the symmetric
+/// splitting `x(h/2) y(h/2) z(h) y(h/2) x(h/2)` of the kinetic energy into the rotations
+/// about each body axis `k` at the rate `l_k / I_k` (Dullweber, Leimkuhler and McLachlan
+/// 1997). Each sub-rotation is exact, so the world-frame angular momentum `R l` is conserved
+/// to round-off; its angle is taken by the Cayley map, `tan(theta/2) = h l_k / (2 I_k)`,
+/// which is `theta = h l_k / I_k` to third order and keeps the quaternion and `l` rotating
+/// by exactly the same angle. Second order, time-reversible, symplectic.
+#[inline]
+pub fn free_rotation(q: Quat, l: Vec3, inertia: &Vec3, h: Real) -> (Quat, Vec3) {
+    let (mut q, mut l) = (q, l);
+    for (k, f) in [(0, 0.5), (1, 0.5), (2, 1.0), (1, 0.5), (0, 0.5)] {
+        // Body rotation by theta about e_k: q <- q [cos(theta/2), sin(theta/2) e_k], and the
+        // body components of the fixed world vector L rotate by -theta.
+        let t = 0.5 * f * h * l[k] / inertia[k];
+        let (a, b) = ((k + 1) % 3, (k + 2) % 3);
+        let d = 1.0 / (1.0 + t * t);
+        let (c, s) = ((1.0 - t * t) * d, 2.0 * t * d);
+        let (la, lb) = (l[a], l[b]);
+        l[a] = c * la + s * lb;
+        l[b] = c * lb - s * la;
+        let mut r = [0.0; 3];
+        r[k] = t;
+        q = (q * Quat { w: 1.0, x: r[0], y: r[1], z: r[2] }).normalized();
+    }
+    (q, l)
 }
 
 /// Overdamped velocities of a particle at height `y` under elastic force and torque.

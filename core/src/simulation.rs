@@ -1,11 +1,13 @@
-//! The [`Simulation`]: state, system, neighbour list and backend, stepped by Heun's method.
+//! The [`Simulation`]: state, system, neighbour list and backend, stepped by velocity Verlet
+//! (inertial) or Heun's method (overdamped); see [`crate::integrate`].
 //! It knows nothing about files; an observer receives a [`Sample`] every `k` steps.
 
 use crate::force::{
     Dissipation, ForceBackend, ForceOutput, ForceTotals, System, add_reservoir_drag,
 };
 use crate::integrate::{
-    Dynamics, accelerations, advance_quat, overdamped_velocities, trapezoid_quat,
+    Dynamics, advance_quat, angular_velocity, body_momentum, free_rotation, overdamped_velocities,
+    trapezoid_quat,
 };
 use crate::lees_edwards::BoxError;
 use crate::math::{Real, Vec3};
@@ -93,6 +95,10 @@ pub struct Snapshot {
     pub strain_base: Real,
     /// Step at which the shear rate was last set.
     pub step_base: u64,
+    /// The forces the next step starts from, when the integrator already computed them
+    /// (inertial dynamics evaluates them with predicted velocities, so they cannot be
+    /// recomputed from `state` alone).
+    pub forces: Option<(ForceOutput, ForceTotals)>,
 }
 
 /// One force evaluation: list upkeep, the backend's pair forces, and the reservoir drag for
@@ -120,7 +126,8 @@ fn evaluate(
 pub struct Simulation {
     /// Species, box and model.
     pub sys: System,
-    /// Current state.
+    /// Current state. After editing it by hand, call [`Simulation::invalidate_forces`]: a
+    /// step leaves the forces of the new state computed for the next one.
     pub state: State,
     /// Neighbour list.
     pub list: NeighborList,
@@ -136,8 +143,8 @@ pub struct Simulation {
     pred: State,
     pred_forces: ForceOutput,
     wraps: Vec<i32>,
-    /// Accelerations at the start of the step (predictor), reused by the corrector.
-    acc0: Vec<(Vec3, Vec3)>,
+    /// Body-frame angular momenta after the drift (velocity Verlet).
+    spin: Vec<Vec3>,
     /// Steps taken.
     pub step: u64,
     /// Simulation time.
@@ -191,7 +198,7 @@ impl Simulation {
             pred,
             pred_forces: ForceOutput::default(),
             wraps: Vec::new(),
-            acc0: Vec::new(),
+            spin: Vec::new(),
             step: 0,
             time: 0.0,
             strain_base: strain,
@@ -209,6 +216,7 @@ impl Simulation {
             shear_rate: self.sys.boxx.shear_rate,
             strain_base: self.strain_base,
             step_base: self.step_base,
+            forces: self.forces_valid.then(|| (self.forces.clone(), self.totals)),
         }
     }
 
@@ -224,7 +232,11 @@ impl Simulation {
         self.step_base = s.step_base;
         let strain = self.strain_at(self.step);
         self.sys.boxx.set_strain(strain);
-        self.forces_valid = false;
+        self.forces_valid = s.forces.is_some();
+        if let Some((f, t)) = s.forces {
+            self.forces = f;
+            self.totals = t;
+        }
     }
 
     /// The backend's name.
@@ -232,21 +244,23 @@ impl Simulation {
         self.backend.name()
     }
 
-    /// Replaces the backend (takes effect at the next force evaluation).
+    /// Replaces the backend (takes effect at the next force evaluation). Backends are
+    /// bit-identical, so forces already computed stay valid.
     pub fn set_backend(&mut self, backend: Box<dyn ForceBackend>) {
         self.backend = backend;
-        self.forces_valid = false;
     }
 
     /// Rebuilds the neighbour list now, through the backend (for benchmarks; runs rebuild
-    /// only when needed).
+    /// only when needed). Forgets the forces, as [`Simulation::invalidate_forces`].
     pub fn rebuild_list(&mut self) {
         self.backend.rebuild_list(&mut self.list, &self.state, &self.sys.species, &self.sys.boxx);
         self.forces_valid = false;
     }
 
     /// Forgets the forces of the current state, so the next use re-evaluates them (for timing
-    /// backends; the results are the same).
+    /// backends). In inertial dynamics the re-evaluation uses the current velocities, not the
+    /// predicted ones the step computed them with, so the run continues slightly differently
+    /// (by `O(dt^2)` in the dissipative forces).
     pub fn invalidate_forces(&mut self) {
         self.forces_valid = false;
     }
@@ -304,40 +318,97 @@ impl Simulation {
         measure(&self.sys, &self.state, &self.totals, &self.list, self.time, self.dynamics)
     }
 
-    /// One Heun step.
+    /// One step: velocity Verlet for inertial dynamics, Heun for overdamped.
     pub fn step(&mut self) -> Result<(), SimError> {
         self.ensure_forces();
         check_overlap(&self.totals, self.step)?;
+        self.sys.boxx.set_strain(self.strain_at(self.step + 1));
+        match self.dynamics {
+            Dynamics::Inertial => self.verlet_step(),
+            Dynamics::Overdamped => self.heun_step(),
+        }
+        self.step += 1;
+        self.time = self.step as Real * self.dt;
+        let s = &self.state;
+        for i in 0..s.len() {
+            if !(s.pos[i].iter().all(|x| x.is_finite())
+                && s.vel[i].iter().all(|x| x.is_finite())
+                && s.omega[i].iter().all(|x| x.is_finite()))
+            {
+                return Err(SimError::NonFinite {
+                    what: "position or velocity",
+                    particle: i,
+                    step: self.step,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Velocity Verlet with one force evaluation (see [`crate::integrate`]); leaves the
+    /// forces of the new state valid.
+    fn verlet_step(&mut self) {
+        let n = self.state.len();
+        let (dt, h) = (self.dt, 0.5 * self.dt);
+        self.pred.clone_from(&self.state);
+        self.spin.clear();
+        for i in 0..n {
+            let sp = &self.sys.species.species[self.state.species[i] as usize];
+            let (s, f) = (&mut self.state, &self.forces);
+            let dv = f.force[i] * (h / sp.mass);
+            // Half kick, drift, free rotation.
+            let mut v = s.vel[i] + dv;
+            let rot = s.quat[i].to_matrix();
+            let l = body_momentum(sp, &rot, &s.omega[i]) + rot.tr_mul(&f.torque[i]) * h;
+            s.pos[i] += v * dt;
+            let _ = self.sys.boxx.wrap(&mut s.pos[i], &mut v);
+            let (q, l) = free_rotation(s.quat[i], l, &sp.inertia, dt);
+            s.vel[i] = v;
+            s.quat[i] = q;
+            self.spin.push(l);
+            // The state the forces are evaluated at: velocities predicted with the old forces.
+            let rot = q.to_matrix();
+            let p = &mut self.pred;
+            p.pos[i] = s.pos[i];
+            p.quat[i] = q;
+            p.vel[i] = v + dv;
+            p.omega[i] = angular_velocity(sp, &rot, &(l + rot.tr_mul(&f.torque[i]) * h));
+        }
+        self.totals = evaluate(
+            &mut *self.backend,
+            &self.sys,
+            &self.pred,
+            &mut self.list,
+            &mut self.pred_forces,
+            self.dynamics,
+        );
+        core::mem::swap(&mut self.forces, &mut self.pred_forces);
+        // Second half kick with the new forces.
+        for i in 0..n {
+            let sp = &self.sys.species.species[self.state.species[i] as usize];
+            let (s, f) = (&mut self.state, &self.forces);
+            s.vel[i] += f.force[i] * (h / sp.mass);
+            let rot = s.quat[i].to_matrix();
+            let l = self.spin[i] + rot.tr_mul(&f.torque[i]) * h;
+            s.omega[i] = angular_velocity(sp, &rot, &l);
+        }
+        self.forces_valid = true;
+    }
+
+    /// Heun's method for overdamped dynamics (two force evaluations).
+    fn heun_step(&mut self) {
         let n = self.state.len();
         let dt = self.dt;
         let lift = self.sys.boxx.shear_rate * self.sys.boxx.lengths.y;
-        let overdamped = self.dynamics == Dynamics::Overdamped;
-        if overdamped {
-            self.overdamped_velocities_of_current();
-        }
+        self.overdamped_velocities_of_current();
         // Predictor at t + dt.
-        self.sys.boxx.set_strain(self.strain_at(self.step + 1));
         self.wraps.clear();
-        self.acc0.clear();
         self.pred.clone_from(&self.state);
         for i in 0..n {
             let s = &self.state;
-            let sp = &self.sys.species.species[s.species[i] as usize];
             let p = &mut self.pred;
             p.pos[i] = s.pos[i] + s.vel[i] * dt;
             p.quat[i] = advance_quat(s.quat[i], &s.omega[i], dt);
-            if !overdamped {
-                let (a, al) = accelerations(
-                    sp,
-                    s.quat[i],
-                    &s.omega[i],
-                    &self.forces.force[i],
-                    &self.forces.torque[i],
-                );
-                p.vel[i] = s.vel[i] + a * dt;
-                p.omega[i] = s.omega[i] + al * dt;
-                self.acc0.push((a, al));
-            }
             let k = self.sys.boxx.wrap(&mut p.pos[i], &mut p.vel[i]);
             self.wraps.push(k);
         }
@@ -353,59 +424,26 @@ impl Simulation {
         for i in 0..n {
             let sp = &self.sys.species.species[self.state.species[i] as usize];
             let unwrap = Vec3::new(self.wraps[i] as Real * lift, 0.0, 0.0);
-            let (v1, w1) = if overdamped {
-                let p = &self.pred;
-                let (v, w) = overdamped_velocities(
-                    sp,
-                    p.quat[i],
-                    p.pos[i].y,
-                    self.sys.boxx.shear_rate,
-                    self.sys.model.k_d,
-                    &self.pred_forces.force[i],
-                    &self.pred_forces.torque[i],
-                );
-                (v + unwrap, w)
-            } else {
-                (self.pred.vel[i] + unwrap, self.pred.omega[i])
-            };
+            let p = &self.pred;
+            let (v1, w1) = overdamped_velocities(
+                sp,
+                p.quat[i],
+                p.pos[i].y,
+                self.sys.boxx.shear_rate,
+                self.sys.model.k_d,
+                &self.pred_forces.force[i],
+                &self.pred_forces.torque[i],
+            );
+            let v1 = v1 + unwrap;
             let s = &mut self.state;
-            let new_pos = s.pos[i] + (s.vel[i] + v1) * (0.5 * dt);
-            let new_quat = trapezoid_quat(s.quat[i], &s.omega[i], self.pred.quat[i], &w1, dt);
-            if overdamped {
-                s.vel[i] = v1;
-                s.omega[i] = w1;
-            } else {
-                let (a0, al0) = self.acc0[i];
-                let p = &self.pred;
-                let (a1, al1) = accelerations(
-                    sp,
-                    p.quat[i],
-                    &p.omega[i],
-                    &self.pred_forces.force[i],
-                    &self.pred_forces.torque[i],
-                );
-                s.vel[i] += (a0 + a1) * (0.5 * dt);
-                s.omega[i] += (al0 + al1) * (0.5 * dt);
-            }
-            s.pos[i] = new_pos;
-            s.quat[i] = new_quat;
+            s.pos[i] += (s.vel[i] + v1) * (0.5 * dt);
+            s.quat[i] = trapezoid_quat(s.quat[i], &s.omega[i], p.quat[i], &w1, dt);
+            s.vel[i] = v1;
+            s.omega[i] = w1;
             let (pos, vel) = (&mut s.pos[i], &mut s.vel[i]);
             let _ = self.sys.boxx.wrap(pos, vel);
-            if !(s.pos[i].iter().all(|x| x.is_finite())
-                && s.vel[i].iter().all(|x| x.is_finite())
-                && s.omega[i].iter().all(|x| x.is_finite()))
-            {
-                return Err(SimError::NonFinite {
-                    what: "position or velocity",
-                    particle: i,
-                    step: self.step + 1,
-                });
-            }
         }
-        self.step += 1;
-        self.time = self.step as Real * dt;
         self.forces_valid = false;
-        Ok(())
     }
 
     /// In overdamped dynamics the stored velocities are those of force balance at the current

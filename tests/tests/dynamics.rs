@@ -6,17 +6,18 @@
 //! 1. **Restitution (CD).** Two spheres colliding head-on leave with
 //!    `e = exp(-pi zeta / sqrt(1 - zeta^2))`, `zeta = k_d / (2 sqrt(k m_red))`: equal spheres
 //!    (`d = 1`, `m_red = 1/2`) and a small-big pair (`d = 1.2`, masses 1 and `1.4^3`). The
-//!    dashpot switches on and off with the overlap, a jump that Heun's method integrates with a
+//!    dashpot switches on and off with the overlap, a jump that velocity Verlet integrates with a
 //!    first-order error: the contact starts in the middle of a step (no error at leading order)
 //!    and the exit step leaves at most `|de/e| <= k_d dt / (2 m_red)`. Asserted: that bound
 //!    (plus `1e-5` for the smooth `O(dt^2)` part) at `dt = 1e-3` and `2.5e-4`, and `1e-3`
 //!    relative at `dt = 1e-3`.
 //! 2. **Energy without dissipation** (`k_d = 0`). *Spheres*: the contact is linear and starts
-//!    exactly at a step boundary, so Heun's map is known in closed form; the relative energy
-//!    error after separation is `(w dt)^2 phi (1 - phi) + pi (w dt)^3 / 4 + O(dt^4)`, `phi` the
-//!    fraction of the exit step after the overlap has closed (from the analytic map). Asserted
-//!    within `1e-3` relative at `dt = 0.005` and `0.0025`, and `< 1e-5` at `0.0025`. (The plain
-//!    ratio `err(dt)/err(dt/2)` depends on `phi`: 3.4 for `d = 1`, 29 for `d = 1.2`.)
+//!    exactly at a step boundary, so the velocity-Verlet map of the relative coordinate,
+//!    `u += (dt/2) a(x); x += dt u; u += (dt/2) a(x)` with `a = -w^2 max(x, 0)`, iterated
+//!    here on its own, predicts the energy after separation. The error is that of the exit
+//!    step (the force is continuous, its derivative is not); asserted: the engine's relative
+//!    energy error within `1e-5` relative of the map's at `dt = 0.005` and `0.0025`, below
+//!    `(w dt)^2` and `< 1e-5` at `0.0025`.
 //!    *Spheroids* (`alpha = 1.3`, oblique, spinning, with elastic torques): inside the contact
 //!    (smooth, nonlinear) the error at a fixed time halves its `dt` with a ratio in `[3, 5]`
 //!    (second order); after separation it is `< 1e-5`.
@@ -36,23 +37,25 @@
 //! 6. **Affine flow and the Lees-Edwards boundary** (`gamma_dot = 0.01`, box `10^3`).
 //!    (a) Spheres on the affine state (`v = gamma_dot y e_x`, `omega = -gamma_dot/2 e_z`)
 //!    stay on it for CD inertial, RD inertial and RD overdamped: velocities to `1e-12
-//!    gamma_dot L`, `omega` to `1e-12 gamma_dot`, positions `x_0 + gamma_dot y_0 t` (mod `L_x`)
+//!    gamma_dot L`, `omega` to `1e-11 gamma_dot` (round-off of `omega -> L -> omega` each step
+//!    over `2 10^4` steps), positions `x_0 + gamma_dot y_0 t` (mod `L_x`)
 //!    to `1e-8`, through ten wraps in x. (b) Free particles (CD, no contact) with velocities
 //!    across the flow cross the y boundary up to 11 times: wrapped positions equal the straight
 //!    line mapped through the sheared images (`x - k gamma_dot t L_y`, `y - k L_y`) to `1e-8`
 //!    and `v_x` jumps by exactly `-k gamma_dot L_y` (`1e-12 gamma_dot L`). (c) Inertial RD with
 //!    small `k_d` (relaxation time 100) across the boundary follows the analytic solution
 //!    `c_x = e^{-t/tau} (c_x0 - gamma_dot c_y0 t)` of the velocity relative to the local flow:
-//!    velocities to `1e-7 gamma_dot L`, positions to `1e-6`, `omega` to `1e-9` (Heun error,
-//!    `(dt/tau)^2`). (d) A spinning spheroid pair in contact across the sheared boundary feels
+//!    velocities to `1e-6 gamma_dot L`, positions to `1e-5`, `omega` to `1e-9` (integration
+//!    error, `(dt/tau)^2`). (d) A spinning spheroid pair in contact across the sheared boundary feels
 //!    the same elastic and CD forces and torques as its copy in the bulk (`1e-12` relative).
 //! 7. **Balance laws (CD).** Eight overlapping spheroids (`alpha = 1.3`, two sizes, random
 //!    orientations, velocities and spins) far from every boundary: at every force evaluation
 //!    `sum f = 0` and `sum (r x f + tau) = 0` to `1e-14` of the summed magnitudes; total
 //!    momentum conserved to `1e-13` of `sum m |v|`; total angular momentum
-//!    `sum (r x m v + I_w omega)` is conserved up to Heun's truncation error, not round-off:
-//!    its drift (relative to `sum m |r - R| |v - V| + |I_w omega|`) is `< 1e-8` at `dt = 0.005`
-//!    and falls by a factor in `[3, 5]` at `dt / 2`.
+//!    `sum (r x m v + I_w omega)` is conserved to round-off (velocity Verlet kicks `m v` and
+//!    `L = I_w omega` with the forces and torques, whose moments cancel pair by pair, and
+//!    drifts and rotates bodies at constant momentum): its drift relative to
+//!    `sum m |r - R| |v - V| + |I_w omega|` is `< 1e-12` at `dt = 0.005` and `dt / 2`.
 //! 8. **Default time step on a dense packing.** `Mixture::new(64, 0.70, alpha)` at
 //!    `gamma_dot = 1e-3` up to strain 0.2 from the (highly overlapped) random state, with
 //!    `DEFAULT_DT`: CD inertial (`alpha = 1.3`), RD inertial and RD overdamped (`alpha = 0.8`).
@@ -241,21 +244,21 @@ fn cd_head_on_collision_restitution() {
     }
 }
 
-/// Heun's map for the linear contact `m_red x'' = -k x` entered at a step boundary: the
-/// fraction `phi` of the exit step after the overlap closes, and the predicted relative
-/// energy error to order `dt^3`.
-fn heun_linear_contact(d: f64, m_red: f64, dt: f64) -> (f64, f64) {
-    let wh = (1.0 / (d * d) / m_red).sqrt() * dt;
-    // In the scaled phase plane (w x, v) one step is a rotation by phi_s times
-    // rho = sqrt(1 + (w dt)^4 / 4).
-    let phi_s = wh.atan2(1.0 - 0.5 * wh * wh);
-    let steps = (PI / phi_s).floor();
-    let delta = PI - steps * phi_s;
-    // The exit step's predictor must already have left the contact (true for the dt used
-    // here); otherwise the formula below does not apply.
-    assert!(delta.tan() < wh, "dt = {dt}: the predictor of the exit step is still in contact");
-    let phi = delta / phi_s;
-    (phi, wh * wh * phi * (1.0 - phi) + PI * wh.powi(3) / 4.0)
+/// The velocity-Verlet map of the relative coordinate of a linear contact
+/// `m_red x'' = -k max(x, 0)` (`x` the overlap) entered at a step boundary with speed `v`:
+/// the relative energy error after separation.
+fn verlet_linear_contact(d: f64, m_red: f64, v: f64, dt: f64) -> f64 {
+    let w2 = 1.0 / (d * d) / m_red;
+    let a = |x: f64| -w2 * x.max(0.0);
+    let (mut x, mut u) = (0.0f64, v);
+    loop {
+        u += 0.5 * dt * a(x);
+        x += dt * u;
+        u += 0.5 * dt * a(x);
+        if x < 0.0 {
+            return (u / v).powi(2) - 1.0;
+        }
+    }
 }
 
 /// Two spinning spheroids touching exactly (`mu = 1`) and approaching obliquely.
@@ -280,7 +283,7 @@ fn spheroid_pair(dt: f64) -> Simulation {
 
 #[test]
 fn energy_conservation_without_dissipation_is_second_order() {
-    // Spheres: closed-form Heun error through the whole collision.
+    // Spheres: the velocity-Verlet map of the linear contact, iterated here.
     let v_rel = 0.01;
     for (radii, masses) in PAIRS {
         let d = radii.0 + radii.1;
@@ -290,14 +293,16 @@ fn energy_conservation_without_dissipation_is_second_order() {
             let mut sim = head_on(radii, masses, v_rel, 0.0, 0.0, dt);
             collide(&mut sim);
             let err = total_energy(&mut sim) / e0 - 1.0;
-            let (phi, expected) = heun_linear_contact(d, m_red, dt);
+            let expected = verlet_linear_contact(d, m_red, v_rel, dt);
+            let wdt2 = dt * dt / (d * d) / m_red;
             println!(
-                "spheres d = {d}, dt = {dt}: dE/E = {err:.6e}, predicted {expected:.6e} (exit phase {phi:.4})"
+                "spheres d = {d}, dt = {dt}: dE/E = {err:.6e}, velocity-Verlet map {expected:.6e}, (w dt)^2 = {wdt2:.3e}"
             );
             assert!(
-                (err / expected - 1.0).abs() < 1e-3,
-                "spheres d = {d}, dt = {dt}: energy error {err:.6e} vs (w dt)^2 phi(1-phi) + pi (w dt)^3/4 = {expected:.6e} (phi = {phi:.4})"
+                (err / expected - 1.0).abs() < 1e-5,
+                "spheres d = {d}, dt = {dt}: energy error {err:.6e} vs the velocity-Verlet map {expected:.6e}"
             );
+            assert!(err.abs() < wdt2, "spheres d = {d}, dt = {dt}: dE/E = {err:.3e} > (w dt)^2");
             if dt == 0.0025 {
                 assert!(err.abs() < 1e-5, "spheres d = {d}, dt = {dt}: dE/E = {err:.3e}");
             }
@@ -506,7 +511,7 @@ fn affine_flow_stays_affine_through_the_boundary() {
             "affine {diss:?} {dynamics:?}: |v - gamma_dot y e_x|/(gamma_dot L) {dv:.1e}, |omega - omega_aff|/gamma_dot {dw:.1e}, position {dx:.1e}"
         );
         assert!(dv < 1e-12, "{diss:?} {dynamics:?}: left the affine flow: {dv:.3e}");
-        assert!(dw < 1e-12, "{diss:?} {dynamics:?}: spin left -gamma_dot/2: {dw:.3e}");
+        assert!(dw < 1e-11, "{diss:?} {dynamics:?}: spin left -gamma_dot/2: {dw:.3e}");
         assert!(dx < 1e-8, "{diss:?} {dynamics:?}: x(t) not affine: {dx:.3e}");
     }
 
@@ -574,7 +579,8 @@ fn affine_flow_stays_affine_through_the_boundary() {
             dx = dx.max((s.pos[i].y - (y - k * l)).abs()).max((s.pos[i].z - b.pos.z).abs());
             dw = dw.max((s.omega[i] - w).norm());
         }
-        let (tv, tx, tw) = if rd { (1e-7, 1e-6, 1e-9) } else { (1e-12, 1e-8, 1e-15) };
+        // Free flight keeps omega up to the round-off of omega -> L -> omega each step.
+        let (tv, tx, tw) = if rd { (1e-6, 1e-5, 1e-9) } else { (1e-12, 1e-8, 1e-12) };
         println!(
             "crossing {diss:?}: wraps {wraps:?}; velocity {dv:.1e} (tol {tv:.0e}), position {dx:.1e} (tol {tx:.0e}), omega {dw:.1e} (tol {tw:.0e})"
         );
@@ -729,12 +735,9 @@ fn cd_conserves_momentum_and_angular_momentum() {
         assert!(dp < 1e-13 * p_scale, "momentum drift {dp:.3e} (scale {p_scale:.3e})");
         drifts.push(dl / l_scale);
     }
-    let ratio = drifts[0] / drifts[1];
-    println!("cluster: angular momentum drift ratio dt -> dt/2: {ratio:.3}");
-    assert!(drifts[0] < 1e-8, "angular momentum drift {:.3e} at dt = 0.005", drifts[0]);
     assert!(
-        (3.0..=5.0).contains(&ratio),
-        "angular momentum drift {drifts:?} for dt and dt/2: ratio {ratio:.3}, not Heun's O(dt^2)"
+        drifts.iter().all(|&d| d < 1e-12),
+        "angular momentum drift {drifts:?} for dt and dt/2: not round-off"
     );
 }
 

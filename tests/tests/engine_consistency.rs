@@ -544,7 +544,10 @@ fn list_forces_equal_all_pairs_forces() {
             rt.max_overlap
         );
         // The simulation's own evaluation of the same state agrees too (CD: no drag added).
+        // After a step its forces are those of the predicted velocities (velocity Verlet), so
+        // re-evaluate them at the state's own velocities.
         let (n, n_listed) = (state.len(), list.pairs().len());
+        sim.invalidate_forces();
         let (so, st) = sim.forces();
         assert_eq!(st.n_contacts, rt.n_contacts, "alpha={alpha}: Simulation::forces n_contacts");
         let e_sim = (0..so.force.len())

@@ -45,6 +45,8 @@ fn coincident_centres_stop_the_run() {
     s.step().unwrap();
     let p = s.state.pos[5];
     s.state.pos[9] = p + Vec3::new(1e-5, 0.0, 0.0);
+    // The forces of the stepped state are cached; an edit of the state must drop them.
+    s.invalidate_forces();
     match s.step() {
         Err(SimError::DeepOverlap { i, j, mu, step }) => {
             assert_eq!((i.min(j), i.max(j)), (5, 9));
