@@ -40,6 +40,7 @@ $3
 dissipation = "cd"
 kd = 0.5
 sample_every = 20
+backend = "simd"
 checkpoint_every = "5m"
 $4
 TOML
@@ -56,9 +57,9 @@ phi = [0.50, 0.56, 0.62]
 n = [64]
 shear_rate = [1e-3, 4e-3]" "strain = 2.0"
   spec scaling shear "alpha = [1.3]
-phi = [0.60, 0.64, 0.68, 0.72]
+phi = [0.58, 0.60, 0.62, 0.64, 0.66, 0.68, 0.70, 0.72]
 n = [64]
-shear_rate = [1e-3, 3e-3, 1e-2]" "strain = 2.0"
+shear_rate = [1e-3, 3e-3, 1e-2]" "strain = 3.0"
   spec relax relax "alpha = [1.2]
 phi = [0.62, 0.635, 0.65, 0.66]
 n = [256]
