@@ -1,6 +1,7 @@
-//! The rayon backend: pair solves in parallel into a buffer, then a parallel per-particle
-//! gather that adds each particle's contributions in increasing pair index, then the totals in
-//! pair order. Every floating-point sum is taken in the same order as the serial backend, so
+//! The rayon backend: pair solves in parallel, in blocks of [`TOTALS_BLOCK`] list entries,
+//! into a buffer and each block's partial totals; then a parallel per-particle gather that
+//! adds each particle's contributions in increasing pair index, and the block totals in block
+//! order. Every floating-point sum is taken in the same order as the serial backend, so
 //! the results are bit-identical to it for every thread count. Neighbour-list builds split the
 //! per-particle searches over threads and concatenate them in particle order (the same list).
 //! Below [`PARALLEL_MIN_PAIRS`] pairs everything runs inline on the calling thread.
@@ -8,7 +9,7 @@
 use rayon::prelude::*;
 use spherojam_core::force::{
     EllipsoidFrames, ForceBackend, ForceOutput, ForceTotals, Frames, PairForce, SerialBackend,
-    SpheroidFrames, System, pair_force,
+    SpheroidFrames, System, TOTALS_BLOCK, pair_force,
 };
 use spherojam_core::lees_edwards::LeesEdwards;
 use spherojam_core::neighbor::{NeighborList, PairEntry};
@@ -103,25 +104,44 @@ fn parallel_pairs<F: Frames + Sync>(
     inc: &Incidence,
     out: &mut ForceOutput,
 ) -> ForceTotals {
-    results.clear();
+    // Every slot is overwritten below, so the buffer is not cleared.
     results.resize(pairs.len(), None);
-    pairs
-        .par_iter_mut()
-        .zip(results.par_iter_mut())
-        .with_min_len(256)
-        .for_each(|(e, r)| *r = pair_force(frames, sys, state, e));
-    ordered_gather(results, pairs, inc, out)
+    let blocks: Vec<ForceTotals> = pairs
+        .par_chunks_mut(TOTALS_BLOCK)
+        .zip(results.par_chunks_mut(TOTALS_BLOCK))
+        .map(|(es, rs)| {
+            let mut t = ForceTotals::default();
+            for (e, r) in es.iter_mut().zip(rs) {
+                *r = pair_force(frames, sys, state, e);
+                if let Some(p) = r {
+                    t.add(p, e.i, e.j);
+                }
+            }
+            t
+        })
+        .collect();
+    ordered_gather(results, inc, out);
+    merge_blocks(&blocks)
+}
+
+/// The totals of consecutive blocks of [`TOTALS_BLOCK`] pairs, in block order (the serial
+/// backends' [`spherojam_core::force::BlockedTotals`]).
+pub(crate) fn merge_blocks(blocks: &[ForceTotals]) -> ForceTotals {
+    let mut totals = ForceTotals::default();
+    for b in blocks {
+        totals.merge(b);
+    }
+    totals
 }
 
 /// The parallel per-particle gather of per-pair results (each particle's contributions in
-/// increasing pair index, the serial scatter's operations and order), then the totals in pair
-/// order. Runs on the current rayon pool.
+/// increasing pair index, the serial scatter's operations and order). Runs on the current
+/// rayon pool.
 pub(crate) fn ordered_gather(
     results: &[Option<PairForce>],
-    pairs: &[PairEntry],
     inc: &Incidence,
     out: &mut ForceOutput,
-) -> ForceTotals {
+) {
     out.force
         .par_iter_mut()
         .zip(out.torque.par_iter_mut())
@@ -144,13 +164,6 @@ pub(crate) fn ordered_gather(
                 }
             }
         });
-    let mut totals = ForceTotals::default();
-    for (e, r) in pairs.iter().zip(results) {
-        if let Some(p) = r {
-            totals.add(p, e.i, e.j);
-        }
-    }
-    totals
 }
 
 impl ForceBackend for RayonBackend {

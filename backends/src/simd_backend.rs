@@ -14,9 +14,9 @@
 //!    Lees-Edwards shifted), gathered in one pass so that their cache misses overlap; then
 //!    the vector kernel on contiguous columns, `LANES` pairs at a time (masked Newton solve,
 //!    `G^-1 r`, `mu`, energy, elastic and CD forces and torques), writing output columns;
-//! 3. scatter (scalar, per pair, in list order): the entry's `lambda` and `mu`, the two virials
-//!    ([`kernel::virial`], cheaper per pair than in lanes), then forces, torques, contact
-//!    counts and [`ForceTotals::add`], as [`serial_pairs`].
+//! 3. scatter (scalar, per pair, in list order): the entry's `lambda` and `mu`, then forces,
+//!    torques, contact counts and the blocked totals (whose virials [`kernel::virial`] takes
+//!    per pair, cheaper than in lanes), as [`serial_pairs`].
 //!
 //! A short last chunk of a block is padded with copies of its last pair, which converge with
 //! it and cost no extra iterations; padding lanes are never scattered. Lane arithmetic is IEEE
@@ -25,21 +25,21 @@
 //! asks for 1e-12 relative and checks the bits too; the CLI's `auto` backend choice relies
 //! on it). Systems with triaxial species fall back to the scalar general path.
 
-use crate::rayon_backend::{Incidence, ordered_gather};
+use crate::rayon_backend::{Incidence, merge_blocks, ordered_gather};
 use rayon::prelude::*;
 use spherojam_core::contact::SpheroidFrame;
 use spherojam_core::contact::kernel::{self, MotionL, SpheroidL};
 use spherojam_core::contact::lane::{Lane, LaneMask, MAX_LANES, Vec3L};
 use spherojam_core::force::{
-    Dissipation, EllipsoidFrames, ForceBackend, ForceOutput, ForceTotals, Frames, PairForce,
-    SpheroidFrames, System, serial_pairs,
+    BlockedTotals, Dissipation, EllipsoidFrames, ForceBackend, ForceOutput, ForceTotals, Frames,
+    PairForce, SpheroidFrames, System, TOTALS_BLOCK, serial_pairs,
 };
 use spherojam_core::lees_edwards::LeesEdwards;
 use spherojam_core::math::Real;
 use spherojam_core::neighbor::{NeighborList, PairEntry};
 use spherojam_core::species::SpeciesTable;
 use spherojam_core::state::State;
-use spherojam_core::{Mat3, Vec3, contact::lane::f64x4};
+use spherojam_core::{Vec3, contact::lane::f64x4};
 
 /// The lane type of the `simd` and `rayon-simd` backends.
 pub type SimdLane = f64x4;
@@ -287,8 +287,6 @@ fn solve_block<L: Lane>(
         if mu >= 1.0 {
             continue;
         }
-        // The virials per pair, from the lanes' forces, as `pair_force` does.
-        let r = v3(input, R, p);
         emit(
             idx,
             e.i,
@@ -297,13 +295,10 @@ fn solve_block<L: Lane>(
                 f_i: v3(out, FI, p).to_vec3(),
                 tau_i: v3(out, TI, p).to_vec3(),
                 tau_j: v3(out, TJ, p).to_vec3(),
+                r: v3(input, R, p).to_vec3(),
+                f_el: v3(out, FA, p).to_vec3(),
+                f_dis: if cd { v3(out, FD, p).to_vec3() } else { Vec3::zeros() },
                 energy: out[ENERGY][p],
-                virial_el: kernel::virial(&r, &v3(out, FA, p)).extract(0),
-                virial_dis: if cd {
-                    kernel::virial(&r, &v3(out, FD, p)).extract(0)
-                } else {
-                    Mat3::zeros()
-                },
                 mu,
             },
         );
@@ -320,8 +315,8 @@ pub fn simd_pairs<L: Lane>(
     pairs: &mut [PairEntry],
     out: &mut ForceOutput,
 ) -> ForceTotals {
-    let mut totals = ForceTotals::default();
-    lane_pairs::<L>(frames, sys, state, pairs, |_, ei, ej, p| {
+    let mut totals = BlockedTotals::default();
+    lane_pairs::<L>(frames, sys, state, pairs, |k, ei, ej, p| {
         let (i, j) = (ei as usize, ej as usize);
         out.force[i] += p.f_i;
         out.force[j] -= p.f_i;
@@ -329,9 +324,9 @@ pub fn simd_pairs<L: Lane>(
         out.torque[j] += p.tau_j;
         out.contacts[i] += 1;
         out.contacts[j] += 1;
-        totals.add(&p, ei, ej);
+        totals.add(k, &p, ei, ej);
     });
-    totals
+    totals.finish()
 }
 
 /// The `simd` backend, generic over the lane type (`simd` is `SimdBackend<f64x4>`).
@@ -377,11 +372,10 @@ impl<L: Lane + Send> ForceBackend for SimdBackend<L> {
 }
 
 /// Entries per rayon task of `rayon-simd` (a multiple of every lane width).
-const BLOCK: usize = 256;
-
-/// The `rayon-simd` backend: blocks of [`BLOCK`] entries on a rayon pool, each solved by
-/// [`lane_pairs`] into a per-pair buffer, then the ordered per-particle gather of the rayon
-/// backend (each particle's contributions in increasing pair index, totals in pair order).
+/// The `rayon-simd` backend: blocks of [`TOTALS_BLOCK`] entries on a rayon pool, each solved
+/// by [`lane_pairs`] into a per-pair buffer and summed into its block's totals, then the
+/// ordered per-particle gather of the rayon backend (each particle's contributions in
+/// increasing pair index) and the block totals in block order.
 /// Bit-identical to `simd`, hence to `serial`, for every thread count. Below
 /// [`crate::rayon_backend::PARALLEL_MIN_PAIRS`] pairs it runs [`simd_pairs`] inline.
 #[derive(Debug)]
@@ -435,16 +429,24 @@ impl ForceBackend for RayonSimdBackend {
         rayon.pool().install(|| {
             spheroids.par_prepare(&sys.species, state);
             let frames = &*spheroids;
-            results.clear();
             results.resize(list.pairs().len(), None);
-            list.pairs_mut().par_chunks_mut(BLOCK).zip(results.par_chunks_mut(BLOCK)).for_each(
-                |(pairs, res)| {
-                    lane_pairs::<SimdLane>(frames, sys, state, pairs, |idx, _, _, p| {
-                        res[idx] = Some(p)
+            let blocks: Vec<ForceTotals> = list
+                .pairs_mut()
+                .par_chunks_mut(TOTALS_BLOCK)
+                .zip(results.par_chunks_mut(TOTALS_BLOCK))
+                .map(|(pairs, res)| {
+                    // Every slot is written: the emitted pairs over the cleared block.
+                    res.fill(None);
+                    let mut t = ForceTotals::default();
+                    lane_pairs::<SimdLane>(frames, sys, state, pairs, |idx, i, j, p| {
+                        t.add(&p, i, j);
+                        res[idx] = Some(p);
                     });
-                },
-            );
-            ordered_gather(results, list.pairs(), incidence, out)
+                    t
+                })
+                .collect();
+            ordered_gather(results, incidence, out);
+            merge_blocks(&blocks)
         })
     }
 

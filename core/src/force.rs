@@ -136,21 +136,72 @@ impl Default for ForceTotals {
 }
 
 impl ForceTotals {
-    /// Adds one pair's contribution (the fixed summation order is the caller's).
+    /// Adds one pair's contribution (the fixed summation order is the caller's); the virials
+    /// are [`virial`] of its separation and forces.
     #[inline]
     pub fn add(&mut self, p: &PairForce, i: u32, j: u32) {
+        let r = Vec3L::from_vec3(&p.r);
         self.energy += p.energy;
-        self.virial_el += p.virial_el;
-        self.virial_dis += p.virial_dis;
+        self.virial_el += virial(&r, &Vec3L::from_vec3(&p.f_el)).extract(0);
+        self.virial_dis += virial(&r, &Vec3L::from_vec3(&p.f_dis)).extract(0);
         self.n_contacts += 1;
         if 1.0 - p.mu > self.max_overlap {
             self.max_overlap = 1.0 - p.mu;
             self.deepest_pair = (i, j);
         }
     }
+
+    /// Adds the totals of a later block of pairs (ties of the largest overlap keep the
+    /// earlier pair, as [`ForceTotals::add`] does).
+    #[inline]
+    pub fn merge(&mut self, o: &ForceTotals) {
+        self.energy += o.energy;
+        self.virial_el += o.virial_el;
+        self.virial_dis += o.virial_dis;
+        self.n_contacts += o.n_contacts;
+        if o.max_overlap > self.max_overlap {
+            self.max_overlap = o.max_overlap;
+            self.deepest_pair = o.deepest_pair;
+        }
+    }
 }
 
-/// What one overlapping pair contributes.
+/// Listed pairs per block of the totals. Every backend sums the totals the same way: the
+/// pairs of each block of `TOTALS_BLOCK` consecutive list entries in list order into a
+/// partial [`ForceTotals`], then the partials in block order ([`BlockedTotals`]), so a
+/// parallel backend can sum its blocks independently and still match the serial bits.
+pub const TOTALS_BLOCK: usize = 1024;
+
+/// Totals summed in blocks of [`TOTALS_BLOCK`] list entries; pairs must come in list order.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct BlockedTotals {
+    total: ForceTotals,
+    block: ForceTotals,
+    current: usize,
+}
+
+impl BlockedTotals {
+    /// Adds the pair at list index `index` (increasing from call to call).
+    #[inline]
+    pub fn add(&mut self, index: usize, p: &PairForce, i: u32, j: u32) {
+        let b = index / TOTALS_BLOCK;
+        if b != self.current {
+            self.total.merge(&self.block);
+            self.block = ForceTotals::default();
+            self.current = b;
+        }
+        self.block.add(p, i, j);
+    }
+
+    /// The totals. (A block without contacts adds exact zeros, so skipping it is the same.)
+    pub fn finish(mut self) -> ForceTotals {
+        self.total.merge(&self.block);
+        self.total
+    }
+}
+
+/// What one overlapping pair contributes (the virials follow from `r` and the forces, in
+/// [`ForceTotals::add`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PairForce {
     /// Total force on `i` (on `j`: minus this).
@@ -159,12 +210,14 @@ pub struct PairForce {
     pub tau_i: Vec3,
     /// Torque on `j` about its centre.
     pub tau_j: Vec3,
+    /// Minimum-image separation `r_j - r_i`.
+    pub r: Vec3,
+    /// Elastic force on `i`.
+    pub f_el: Vec3,
+    /// Contact-dissipation force on `i` (zero without CD).
+    pub f_dis: Vec3,
     /// Elastic energy.
     pub energy: Real,
-    /// `r_ij f_ij^T`, elastic.
-    pub virial_el: Mat3,
-    /// `r_ij f_ij^T`, dissipative.
-    pub virial_dis: Mat3,
     /// Rescaling factor.
     pub mu: Real,
 }
@@ -276,14 +329,14 @@ pub fn pair_force<F: Frames>(
         None
     };
     let t = pair_terms(&c.lanes(), dissipation);
-    let r = Vec3L::from_vec3(&r);
     Some(PairForce {
         f_i: t.f_i.to_vec3(),
         tau_i: t.tau_i.to_vec3(),
         tau_j: t.tau_j.to_vec3(),
+        r,
+        f_el: c.f_a,
+        f_dis: t.f_dis.map_or_else(Vec3::zeros, |f| f.to_vec3()),
         energy: c.energy,
-        virial_el: virial(&r, &Vec3L::from_vec3(&c.f_a)).extract(0),
-        virial_dis: t.f_dis.map_or_else(Mat3::zeros, |f| virial(&r, &f).extract(0)),
         mu: c.mu,
     })
 }
@@ -357,8 +410,8 @@ pub fn serial_pairs<F: Frames>(
     pairs: &mut [PairEntry],
     out: &mut ForceOutput,
 ) -> ForceTotals {
-    let mut totals = ForceTotals::default();
-    for e in pairs.iter_mut() {
+    let mut totals = BlockedTotals::default();
+    for (k, e) in pairs.iter_mut().enumerate() {
         if let Some(p) = pair_force(frames, sys, state, e) {
             let (i, j) = (e.i as usize, e.j as usize);
             out.force[i] += p.f_i;
@@ -367,10 +420,10 @@ pub fn serial_pairs<F: Frames>(
             out.torque[j] += p.tau_j;
             out.contacts[i] += 1;
             out.contacts[j] += 1;
-            totals.add(&p, e.i, e.j);
+            totals.add(k, &p, e.i, e.j);
         }
     }
-    totals
+    totals.finish()
 }
 
 /// Adds the reservoir drag of every particle (RD only), in particle order.
