@@ -9,7 +9,7 @@
 use rayon::prelude::*;
 use spherojam_core::force::{
     EllipsoidFrames, ForceBackend, ForceOutput, ForceTotals, Frames, PairForce, SerialBackend,
-    SpheroidFrames, System, TOTALS_BLOCK, pair_force,
+    SpheroidFrames, System, TOTALS_BLOCK, Task, pair_force,
 };
 use spherojam_core::lees_edwards::LeesEdwards;
 use spherojam_core::neighbor::{NeighborList, PairEntry};
@@ -18,6 +18,10 @@ use spherojam_core::state::State;
 
 /// Below this many listed pairs, threads cost more than they save (N = 64 has about 400).
 pub const PARALLEL_MIN_PAIRS: usize = 4096;
+
+/// Below this many particles the integrator's loops and the list builds run on the calling
+/// thread.
+pub const PARALLEL_MIN_PARTICLES: usize = 2048;
 
 /// Pair indices per particle, in increasing order; the top bit marks "particle is `j`".
 #[derive(Clone, Debug, Default)]
@@ -208,6 +212,18 @@ impl ForceBackend for RayonBackend {
         })
     }
 
+    fn split(&self, n: usize) -> usize {
+        if n < PARALLEL_MIN_PARTICLES { 1 } else { 4 * self.threads() }
+    }
+
+    fn run_tasks(&self, tasks: &mut [Task<'_>]) {
+        if tasks.len() < 2 {
+            tasks.iter_mut().for_each(|t| t());
+        } else {
+            self.pool.install(|| tasks.par_iter_mut().for_each(|t| t()));
+        }
+    }
+
     fn rebuild_list(
         &mut self,
         list: &mut NeighborList,
@@ -216,7 +232,7 @@ impl ForceBackend for RayonBackend {
         boxx: &LeesEdwards,
     ) {
         let n = state.len();
-        if n < 2048 {
+        if n < PARALLEL_MIN_PARTICLES {
             list.build(state, table, boxx);
             return;
         }

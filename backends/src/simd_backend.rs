@@ -32,7 +32,7 @@ use spherojam_core::contact::kernel::{self, MotionL, SpheroidL};
 use spherojam_core::contact::lane::{Lane, LaneMask, MAX_LANES, Vec3L};
 use spherojam_core::force::{
     BlockedTotals, Dissipation, EllipsoidFrames, ForceBackend, ForceOutput, ForceTotals, Frames,
-    PairForce, SpheroidFrames, System, TOTALS_BLOCK, serial_pairs,
+    PairForce, SpheroidFrames, System, TOTALS_BLOCK, Task, serial_pairs,
 };
 use spherojam_core::lees_edwards::LeesEdwards;
 use spherojam_core::math::Real;
@@ -458,5 +458,13 @@ impl ForceBackend for RayonSimdBackend {
         boxx: &LeesEdwards,
     ) {
         self.rayon.rebuild_list(list, state, table, boxx);
+    }
+
+    fn split(&self, n: usize) -> usize {
+        self.rayon.split(n)
+    }
+
+    fn run_tasks(&self, tasks: &mut [Task<'_>]) {
+        self.rayon.run_tasks(tasks);
     }
 }

@@ -386,7 +386,25 @@ pub trait ForceBackend: core::fmt::Debug {
     ) {
         list.build(state, table, boxx);
     }
+
+    /// Into how many chunks the integrator should split its per-particle loops over `n`
+    /// particles (1: one task on the calling thread).
+    fn split(&self, n: usize) -> usize {
+        let _ = n;
+        1
+    }
+
+    /// Runs every task once, possibly in parallel (the integrator's per-particle loops, one
+    /// task per disjoint chunk of particles). The default runs them in order on this thread.
+    fn run_tasks(&self, tasks: &mut [Task<'_>]) {
+        for t in tasks {
+            t();
+        }
+    }
 }
+
+/// One chunk of an integrator loop, for [`ForceBackend::run_tasks`].
+pub type Task<'a> = alloc::boxed::Box<dyn FnMut() + Send + 'a>;
 
 /// The serial reference backend: every other backend must reproduce it.
 #[derive(Clone, Debug, Default)]

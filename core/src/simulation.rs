@@ -3,7 +3,7 @@
 //! It knows nothing about files; an observer receives a [`Sample`] every `k` steps.
 
 use crate::force::{
-    Dissipation, ForceBackend, ForceOutput, ForceTotals, System, add_reservoir_drag,
+    Dissipation, ForceBackend, ForceOutput, ForceTotals, System, Task, add_reservoir_drag,
 };
 use crate::integrate::{
     Dynamics, advance_quat, angular_velocity, body_momentum, free_rotation, overdamped_velocities,
@@ -346,33 +346,57 @@ impl Simulation {
     }
 
     /// Velocity Verlet with one force evaluation (see [`crate::integrate`]); leaves the
-    /// forces of the new state valid.
+    /// forces of the new state valid. The per-particle loops run as
+    /// [`ForceBackend::split`] chunks through [`ForceBackend::run_tasks`]; every particle's
+    /// arithmetic is the same for any split.
     fn verlet_step(&mut self) {
         let n = self.state.len();
         let (dt, h) = (self.dt, 0.5 * self.dt);
+        let chunk = n.div_ceil(self.backend.split(n).max(1)).max(1);
         self.pred.clone_from(&self.state);
-        self.spin.clear();
-        for i in 0..n {
-            let sp = &self.sys.species.species[self.state.species[i] as usize];
-            let (s, f) = (&mut self.state, &self.forces);
-            let dv = f.force[i] * (h / sp.mass);
-            // Half kick, drift, free rotation.
-            let mut v = s.vel[i] + dv;
-            let rot = s.quat[i].to_matrix();
-            let l = body_momentum(sp, &rot, &s.omega[i]) + rot.tr_mul(&f.torque[i]) * h;
-            s.pos[i] += v * dt;
-            let _ = self.sys.boxx.wrap(&mut s.pos[i], &mut v);
-            let (q, l) = free_rotation(s.quat[i], l, &sp.inertia, dt);
-            s.vel[i] = v;
-            s.quat[i] = q;
-            self.spin.push(l);
-            // The state the forces are evaluated at: velocities predicted with the old forces.
-            let rot = q.to_matrix();
-            let p = &mut self.pred;
-            p.pos[i] = s.pos[i];
-            p.quat[i] = q;
-            p.vel[i] = v + dv;
-            p.omega[i] = angular_velocity(sp, &rot, &(l + rot.tr_mul(&f.torque[i]) * h));
+        self.spin.resize(n, Vec3::zeros());
+        {
+            // Half kick, drift, free rotation; the state the forces are evaluated at has the
+            // velocities predicted with the old forces.
+            let (sys, f) = (&self.sys, &self.forces);
+            let (s, p) = (&mut self.state, &mut self.pred);
+            let (species, omega) = (&s.species, &s.omega);
+            let mut tasks: Vec<Task<'_>> = Vec::new();
+            let mut start = 0;
+            for ((((pos, vel), quat), spin), ((ppos, pquat), (pvel, pomega))) in s
+                .pos
+                .chunks_mut(chunk)
+                .zip(s.vel.chunks_mut(chunk))
+                .zip(s.quat.chunks_mut(chunk))
+                .zip(self.spin.chunks_mut(chunk))
+                .zip(
+                    p.pos
+                        .chunks_mut(chunk)
+                        .zip(p.quat.chunks_mut(chunk))
+                        .zip(p.vel.chunks_mut(chunk).zip(p.omega.chunks_mut(chunk))),
+                )
+            {
+                let first = start;
+                start += pos.len();
+                tasks.push(Box::new(move || {
+                    for k in 0..pos.len() {
+                        let i = first + k;
+                        let sp = &sys.species.species[species[i] as usize];
+                        let dv = f.force[i] * (h / sp.mass);
+                        let mut v = vel[k] + dv;
+                        let rot = quat[k].to_matrix();
+                        let l = body_momentum(sp, &rot, &omega[i]) + rot.tr_mul(&f.torque[i]) * h;
+                        pos[k] += v * dt;
+                        let _ = sys.boxx.wrap(&mut pos[k], &mut v);
+                        let (q, l) = free_rotation(quat[k], l, &sp.inertia, dt);
+                        (vel[k], quat[k], spin[k]) = (v, q, l);
+                        let rot = q.to_matrix();
+                        (ppos[k], pquat[k], pvel[k]) = (pos[k], q, v + dv);
+                        pomega[k] = angular_velocity(sp, &rot, &(l + rot.tr_mul(&f.torque[i]) * h));
+                    }
+                }));
+            }
+            self.backend.run_tasks(&mut tasks);
         }
         self.totals = evaluate(
             &mut *self.backend,
@@ -383,14 +407,27 @@ impl Simulation {
             self.dynamics,
         );
         core::mem::swap(&mut self.forces, &mut self.pred_forces);
-        // Second half kick with the new forces.
-        for i in 0..n {
-            let sp = &self.sys.species.species[self.state.species[i] as usize];
-            let (s, f) = (&mut self.state, &self.forces);
-            s.vel[i] += f.force[i] * (h / sp.mass);
-            let rot = s.quat[i].to_matrix();
-            let l = self.spin[i] + rot.tr_mul(&f.torque[i]) * h;
-            s.omega[i] = angular_velocity(sp, &rot, &l);
+        {
+            // Second half kick with the new forces.
+            let (sys, f, spin) = (&self.sys, &self.forces, &self.spin);
+            let s = &mut self.state;
+            let (species, quat) = (&s.species, &s.quat);
+            let mut tasks: Vec<Task<'_>> = Vec::new();
+            for (c, (vel, omega)) in
+                s.vel.chunks_mut(chunk).zip(s.omega.chunks_mut(chunk)).enumerate()
+            {
+                tasks.push(Box::new(move || {
+                    for k in 0..vel.len() {
+                        let i = c * chunk + k;
+                        let sp = &sys.species.species[species[i] as usize];
+                        vel[k] += f.force[i] * (h / sp.mass);
+                        let rot = quat[i].to_matrix();
+                        let l = spin[i] + rot.tr_mul(&f.torque[i]) * h;
+                        omega[k] = angular_velocity(sp, &rot, &l);
+                    }
+                }));
+            }
+            self.backend.run_tasks(&mut tasks);
         }
         self.forces_valid = true;
     }

@@ -1,7 +1,9 @@
 //! Contract: every backend reproduces the serial reference.
 //! * `rayon` is bit-identical to `serial` for every thread count (1, 2, 3, 4, 16): every
 //!   force, torque, contact count, total and the list's per-pair state after a force
-//!   evaluation, and the hash of the whole state after 200 steps.
+//!   evaluation, and the hash of the whole state after 200 steps (N = 1024) and after 40
+//!   steps of a system large enough for the parallel integrator loops (N = 4096, also
+//!   `rayon-simd`).
 //! * `rayon` builds the same neighbour list as the serial build.
 
 use spherojam_backends::{BackendKind, RayonBackend};
@@ -81,6 +83,38 @@ fn rayon_forces_are_bit_identical_for_every_thread_count() {
                     "{what}: not on the parallel path"
                 );
             }
+        }
+    }
+}
+
+/// The state hash after `steps` steps of `n` particles, and the list builds it took.
+fn hash_after(n: usize, steps: usize, kind: BackendKind, threads: usize) -> (u64, u64) {
+    let (sys, state) = system(n, 1.3, 11);
+    let mut sim = Simulation::new(
+        sys,
+        state,
+        NeighborList::new(DEFAULT_SKIN),
+        kind.make(threads),
+        DEFAULT_DT,
+        Dynamics::Inertial,
+    )
+    .unwrap();
+    for _ in 0..steps {
+        sim.step().unwrap();
+    }
+    (sim.state.hash(), sim.list.builds())
+}
+
+/// Above `PARALLEL_MIN_PARTICLES` the integrator's loops run as parallel chunks as well.
+#[test]
+fn state_hash_with_parallel_integrator_loops_is_the_same_for_every_thread_count() {
+    let n = 2 * spherojam_backends::rayon_backend::PARALLEL_MIN_PARTICLES;
+    let (reference, builds) = hash_after(n, 40, BackendKind::Serial, 1);
+    assert!(builds >= 2, "the list must be rebuilt during the run ({builds} builds)");
+    for threads in [1, 2, 3, 4] {
+        for kind in [BackendKind::Rayon, BackendKind::RayonSimd] {
+            let h = hash_after(n, 40, kind, threads).0;
+            assert_eq!(h, reference, "{} with {threads} threads", kind.name());
         }
     }
 }
