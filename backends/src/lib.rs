@@ -5,7 +5,7 @@
 //! Backends own loops and data movement only; every pair's physics is the pair kernel of
 //! [`spherojam_core::contact::kernel`], written once in core over a lane type: the serial and
 //! rayon backends run it on `f64` (through [`spherojam_core::force::pair_force`]), the SIMD
-//! backends on `f64x4`.
+//! backends on [`simd_backend::SimdLane`] (`f64x4`, or `f64x8` where AVX-512F is compiled in).
 
 pub mod rayon_backend;
 pub mod simd_backend;
@@ -23,7 +23,7 @@ pub enum BackendKind {
     Serial,
     /// Pairs and per-particle gathers on a rayon thread pool; bit-identical to serial.
     Rayon,
-    /// Pairs four at a time in SIMD lanes (`f64x4`, see [`simd_description`]); bit-identical
+    /// Pairs four (eight with AVX-512F) at a time in SIMD lanes (see [`simd_description`]); bit-identical
     /// to serial.
     Simd,
     /// SIMD lanes on a rayon thread pool; bit-identical to serial.

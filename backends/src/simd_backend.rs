@@ -27,6 +27,7 @@
 
 use crate::rayon_backend::{Incidence, merge_blocks, ordered_gather};
 use rayon::prelude::*;
+use spherojam_core::Vec3;
 use spherojam_core::contact::SpheroidFrame;
 use spherojam_core::contact::kernel::{self, MotionL, SpheroidL};
 use spherojam_core::contact::lane::{Lane, LaneMask, MAX_LANES, Vec3L};
@@ -39,17 +40,22 @@ use spherojam_core::math::Real;
 use spherojam_core::neighbor::{NeighborList, PairEntry};
 use spherojam_core::species::SpeciesTable;
 use spherojam_core::state::State;
-use spherojam_core::{Vec3, contact::lane::f64x4};
 
-/// The lane type of the `simd` and `rayon-simd` backends.
-pub type SimdLane = f64x4;
+/// The lane type of the `simd` and `rayon-simd` backends: `f64x8` where AVX-512F is compiled
+/// in (one 512-bit vector), `f64x4` otherwise.
+#[cfg(target_feature = "avx512f")]
+pub type SimdLane = spherojam_core::contact::lane::f64x8;
+/// The lane type of the `simd` and `rayon-simd` backends: `f64x8` where AVX-512F is compiled
+/// in (one 512-bit vector), `f64x4` otherwise.
+#[cfg(not(target_feature = "avx512f"))]
+pub type SimdLane = spherojam_core::contact::lane::f64x4;
 
 /// Lane type, width and instruction set of the SIMD backends in this build, for instance
 /// `f64x4 (4 lanes of f64), SSE2: 2 x 128-bit vectors per f64x4`. The instruction set is
 /// fixed at compile time (`-C target-cpu` / `-C target-feature`).
 pub fn simd_description() -> String {
     let isa = if cfg!(target_feature = "avx512f") {
-        "AVX-512F: one 256-bit vector per f64x4"
+        "AVX-512F: one 512-bit vector per f64x8"
     } else if cfg!(target_feature = "avx") {
         "AVX: one 256-bit vector per f64x4"
     } else if cfg!(target_feature = "sse2") {
@@ -329,7 +335,7 @@ pub fn simd_pairs<L: Lane>(
     totals.finish()
 }
 
-/// The `simd` backend, generic over the lane type (`simd` is `SimdBackend<f64x4>`).
+/// The `simd` backend, generic over the lane type (`simd` is `SimdBackend<SimdLane>`).
 #[derive(Clone, Debug, Default)]
 pub struct SimdBackend<L = SimdLane> {
     spheroids: LaneFrames,
