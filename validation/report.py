@@ -206,6 +206,44 @@ if quick:
               "the seed, so its physics checks test trends (z rising, the flow exponent falling from",
               "Bagnold towards Newtonian, flow alignment, tau growing with phi) rather than the seed's",
               "values; the full suite runs the seed's protocols (see run.sh for the reductions)."]
+if not quick:
+    # Comparison with the seed's numbers, in words.
+    seed_vals = {"1.0": ("spheres", 0.64, 2.5), "1.3": ("prolate alpha = 1.3", None, 4.0)}
+    lines += ["", "## Comparison with the seed", ""]
+    for a, (what, pj_seed, b_seed) in seed_vals.items():
+        path = os.path.join(out, f"collapse-{a}.json")
+        if not os.path.exists(path):
+            lines.append(f"* {what}: no converged collapse, nothing to compare.")
+            continue
+        with open(path) as f:
+            c = json.load(f)
+        pj, b = c["phi_J"], c["beta"]
+        parts = []
+        if pj_seed is not None:
+            parts.append(f"phi_J = {pj['value']:.4f} ± {pj['error']:.4f} against the seed's ~{pj_seed} "
+                         f"({abs(pj['value'] - pj_seed) / max(pj['error'], 1e-12):.1f} errors apart)")
+        else:
+            parts.append(f"phi_J = {pj['value']:.4f} ± {pj['error']:.4f} (the seed reads phi_J >~ 0.65 off its figure 2.5a)")
+        parts.append(f"beta = {b['value']:.2f} ± {b['error']:.2f} against the seed's ~{b_seed} "
+                     f"({abs(b['value'] - b_seed) / max(b['error'], 1e-12):.1f} errors apart)")
+        lines.append(f"* {what}: " + "; ".join(parts) + ".")
+    rp = os.path.join(out, "relaxation.json")
+    if os.path.exists(rp):
+        with open(rp) as f:
+            r = json.load(f)
+        lines.append(f"* relaxation, alpha = 1.2: phi_J = {r['phi_J']['value']:.4f} ± {r['phi_J']['error']:.2g}, "
+                     f"beta = {r['beta']['value']:.2f} ± {r['beta']['error']:.2g}, against the seed's graphical "
+                     "phi_J ~ 0.705 and beta ~ 4.16 (its figure 2.16, N = 1024, pre-shear at 2e-5).")
+    lines += ["",
+              "Where these differ, the reasons are the ones the seed itself names: N = 64 jams below the",
+              "thermodynamic phi_J (its section 1.2.4: a finite system finds spanning force chains at lower",
+              "densities), and the fit window here is gamma_dot = 1e-4..1e-3 and strain 5 (the seed goes to",
+              "lower rates and longer runs), so the collapse sees points farther from the critical region, where",
+              "corrections to scaling (the a_p,k polynomial) absorb part of the divergence and beta is the",
+              "least constrained parameter. The relaxation check runs N = 512 pre-sheared at 1e-4 to strain 1",
+              "(the seed: N = 1024 at 2e-5 to a few), which lowers tau near jamming and the apparent phi_J.",
+              "The seed's phi_J and beta are read off figures ('~'), with no stated errors, so agreement is",
+              "judged against our errors only."]
 report = os.path.join(os.path.dirname(out.rstrip("/")), "..", f"report{'-quick' if quick else ''}.md")
 with open(os.path.normpath(report), "w") as f:
     f.write("\n".join(lines) + "\n")
