@@ -190,6 +190,40 @@ mod tests {
     use crate::force::Model;
     use crate::setup::Mixture;
 
+    /// `free_rotation` of a triaxial body: world-frame angular momentum conserved to
+    /// round-off, |q| = 1, kinetic energy `sum l_k^2 / 2 I_k` conserved to `O(h^2)`, and the
+    /// orientation second order: the error against a 64x finer run falls by a factor in
+    /// `[3.5, 4.5]` when `h` halves.
+    #[test]
+    fn free_rotation_conserves_momentum_and_is_second_order() {
+        let inertia = Vec3::new(0.3, 0.5, 0.9);
+        let q0 = Quat::from_axis_angle(&Vec3::new(0.3, -0.8, 0.5).normalize(), 0.7);
+        let l0 = Vec3::new(0.4, -0.7, 0.6);
+        let lw0 = q0.to_matrix() * l0;
+        let energy = |l: &Vec3| (0..3).map(|k| 0.5 * l[k] * l[k] / inertia[k]).sum::<Real>();
+        let e0 = energy(&l0);
+        let run = |h: Real, steps: usize| {
+            let (mut q, mut l) = (q0, l0);
+            let (mut dl, mut de): (Real, Real) = (0.0, 0.0);
+            for _ in 0..steps {
+                (q, l) = free_rotation(q, l, &inertia, h);
+                dl = dl.max((q.to_matrix() * l - lw0).norm());
+                de = de.max((energy(&l) / e0 - 1.0).abs());
+                assert!((q.norm_squared() - 1.0).abs() < 1e-14);
+            }
+            (q, dl, de)
+        };
+        let t = 4.0;
+        let (q_ref, _, _) = run(0.01 / 64.0, 400 * 64);
+        let err = |q: Quat| (q.to_matrix() - q_ref.to_matrix()).norm();
+        let (q1, dl1, de1) = run(0.01, (t / 0.01) as usize);
+        let (q2, _, de2) = run(0.005, (t / 0.005) as usize);
+        assert!(dl1 < 1e-14, "world angular momentum drift {dl1:e}");
+        assert!(de1 < 1e-3 && de2 < de1, "energy error {de1:e}, {de2:e}");
+        let ratio = err(q1) / err(q2);
+        assert!((3.5..=4.5).contains(&ratio), "orientation error ratio {ratio}");
+    }
+
     /// The default time step passes the bound (the dynamics tests show it is stable), and the
     /// bound scales as it must with the stiffness.
     #[test]
