@@ -12,6 +12,7 @@ use spherojam_core::force::{
     SpheroidFrames, System, TOTALS_BLOCK, Task, pair_force,
 };
 use spherojam_core::lees_edwards::LeesEdwards;
+use spherojam_core::math::Vec3;
 use spherojam_core::neighbor::{NeighborList, PairEntry};
 use spherojam_core::species::SpeciesTable;
 use spherojam_core::state::State;
@@ -22,6 +23,22 @@ pub const PARALLEL_MIN_PAIRS: usize = 4096;
 /// Below this many particles the integrator's loops and the list builds run on the calling
 /// thread.
 pub const PARALLEL_MIN_PARTICLES: usize = 2048;
+
+/// What the per-particle gather needs of an overlapping pair (the totals are summed in the
+/// pair pass), 72 bytes instead of the 160 of a [`PairForce`].
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Gather {
+    f_i: Vec3,
+    tau_i: Vec3,
+    tau_j: Vec3,
+}
+
+impl From<&PairForce> for Gather {
+    #[inline]
+    fn from(p: &PairForce) -> Self {
+        Gather { f_i: p.f_i, tau_i: p.tau_i, tau_j: p.tau_j }
+    }
+}
 
 /// Pair indices per particle, in increasing order; the top bit marks "particle is `j`".
 #[derive(Clone, Debug, Default)]
@@ -69,7 +86,7 @@ pub struct RayonBackend {
     serial: SerialBackend,
     spheroids: SpheroidFrames,
     ellipsoids: EllipsoidFrames,
-    results: Vec<Option<PairForce>>,
+    results: Vec<Option<Gather>>,
     incidence: Incidence,
 }
 
@@ -104,7 +121,7 @@ fn parallel_pairs<F: Frames + Sync>(
     sys: &System,
     state: &State,
     pairs: &mut [PairEntry],
-    results: &mut Vec<Option<PairForce>>,
+    results: &mut Vec<Option<Gather>>,
     inc: &Incidence,
     out: &mut ForceOutput,
 ) -> ForceTotals {
@@ -116,10 +133,10 @@ fn parallel_pairs<F: Frames + Sync>(
         .map(|(es, rs)| {
             let mut t = ForceTotals::default();
             for (e, r) in es.iter_mut().zip(rs) {
-                *r = pair_force(frames, sys, state, e);
-                if let Some(p) = r {
-                    t.add(p, e.i, e.j);
-                }
+                *r = pair_force(frames, sys, state, e).map(|p| {
+                    t.add(&p, e.i, e.j);
+                    Gather::from(&p)
+                });
             }
             t
         })
@@ -141,11 +158,7 @@ pub(crate) fn merge_blocks(blocks: &[ForceTotals]) -> ForceTotals {
 /// The parallel per-particle gather of per-pair results (each particle's contributions in
 /// increasing pair index, the serial scatter's operations and order). Runs on the current
 /// rayon pool.
-pub(crate) fn ordered_gather(
-    results: &[Option<PairForce>],
-    inc: &Incidence,
-    out: &mut ForceOutput,
-) {
+pub(crate) fn ordered_gather(results: &[Option<Gather>], inc: &Incidence, out: &mut ForceOutput) {
     out.force
         .par_iter_mut()
         .zip(out.torque.par_iter_mut())

@@ -25,7 +25,7 @@
 //! asks for 1e-12 relative and checks the bits too; the CLI's `auto` backend choice relies
 //! on it). Systems with triaxial species fall back to the scalar general path.
 
-use crate::rayon_backend::{Incidence, merge_blocks, ordered_gather};
+use crate::rayon_backend::{Gather, Incidence, merge_blocks, ordered_gather};
 use rayon::prelude::*;
 use spherojam_core::Vec3;
 use spherojam_core::contact::SpheroidFrame;
@@ -388,7 +388,7 @@ impl<L: Lane + Send> ForceBackend for SimdBackend<L> {
 pub struct RayonSimdBackend {
     rayon: crate::RayonBackend,
     spheroids: LaneFrames,
-    results: Vec<Option<PairForce>>,
+    results: Vec<Option<Gather>>,
     incidence: Incidence,
 }
 
@@ -446,7 +446,7 @@ impl ForceBackend for RayonSimdBackend {
                     let mut t = ForceTotals::default();
                     lane_pairs::<SimdLane>(frames, sys, state, pairs, |idx, i, j, p| {
                         t.add(&p, i, j);
-                        res[idx] = Some(p);
+                        res[idx] = Some(Gather::from(&p));
                     });
                     t
                 })
