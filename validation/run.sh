@@ -16,8 +16,9 @@ if [ ! -x "$BIN" ]; then cargo build --release -p spherojam; fi
 OUT="validation/out/$MODE"
 mkdir -p "$OUT"
 JOBS="${SPHEROJAM_JOBS:-2}"
+# Commands and wall times accumulate over invocations (a rerun resumes); rm -rf $OUT to restart.
 LOG="$OUT/commands.tsv"
-: > "$LOG"
+touch "$LOG"
 
 # run NAME COMMAND...: runs a command, records it and its wall time.
 run() {
@@ -83,8 +84,14 @@ shear_rate = [5e-5, 1e-4]" "strain = 5.0"
 phi = [0.56, 0.60, 0.62, 0.64, 0.66, 0.68, 0.70, 0.72, 0.74]
 n = [64]
 shear_rate = [1e-4, 3e-4, 1e-3]" "strain = 5.0"
+  # Prolate packings jam higher than spheres: their collapses need densities past 0.74.
+  spec scaling-wide shear "alpha = [1.1, 1.3]
+phi = [0.76, 0.78]
+n = [64]
+shear_rate = [1e-4, 3e-4, 1e-3]" "strain = 5.0"
+  # (0.635 and 0.65 were added after the first five; appending keeps the point indices.)
   spec relax relax "alpha = [1.2]
-phi = [0.60, 0.62, 0.64, 0.66, 0.675]
+phi = [0.60, 0.62, 0.64, 0.66, 0.675, 0.635, 0.65]
 n = [512]
 shear_rate = [1e-4]" "strain = 1.0
 relax_time_max = 20000.0"
@@ -93,20 +100,29 @@ relax_time_max = 20000.0"
 fi
 
 run exact "$BIN" validate exact --json "$OUT/exact.json"
-for s in sphere rheology scaling relax; do
-  run "$s" "$BIN" sweep "$OUT/$s.toml" --jobs "$JOBS" --quiet
-  run "$s-collect" "$BIN" collect "$OUT/$s.sweep" -o "$OUT/$s.csv"
+for s in sphere rheology scaling scaling-wide relax; do
+  if [ -f "$OUT/$s.toml" ]; then
+    run "$s" "$BIN" sweep "$OUT/$s.toml" --jobs "$JOBS" --quiet
+    run "$s-collect" "$BIN" collect "$OUT/$s.sweep" -o "$OUT/$s.csv"
+  fi
 done
+# The wide-density points join the scaling table (same columns).
+if [ -f "$OUT/scaling-wide.csv" ]; then
+  run scaling-merge sh -c "tail -n +2 $OUT/scaling-wide.csv >> $OUT/scaling.csv"
+fi
 for b in serial rayon; do
   run "backend-$b" "$BIN" shear "${BACKEND_ARGS[@]}" --backend "$b" --quiet --force --out "$OUT/backend-$b"
 done
-# Fits and plots (a failed fit is reported as a failed check, not a crash of the suite).
+# Fits and plots (a failed fit is reported as a failed check, not a crash of the suite); no
+# result of an earlier invocation may stand in for a fit that fails now.
+rm -f "$OUT"/collapse-*.json "$OUT"/collapse-*.failed "$OUT"/relaxation.json "$OUT"/relaxation.failed
 for a in 1.3 1.0; do
-  if grep -q ",$a," "$OUT/scaling.csv"; then
+  if grep -qE ",(${a}|${a%.0})," "$OUT/scaling.csv"; then
     run "collapse-$a" "$BIN" collapse "$OUT/scaling.csv" --alpha "$a" --order "$ORDER" --json "$OUT/collapse-$a.json" --plot "$OUT/collapse-$a.png" || echo "collapse alpha $a failed" > "$OUT/collapse-$a.failed"
   fi
 done
-run relaxation "$BIN" relaxation "$OUT/relax.csv" --json "$OUT/relaxation.json" --plot "$OUT/relaxation.png" --plot-decays "$OUT/decays.png" || echo "relaxation fit failed" > "$OUT/relaxation.failed"
+# The critical window: below phi = 0.62 the decay is gas-like (tau falls with phi; see report).
+run relaxation "$BIN" relaxation "$OUT/relax.csv" --phi-min 0.62 --json "$OUT/relaxation.json" --plot "$OUT/relaxation.png" --plot-decays "$OUT/decays.png" || echo "relaxation fit failed" > "$OUT/relaxation.failed"
 for k in rheology contacts orientation; do
   run "plot-$k" "$BIN" plot-table "$OUT/rheology.csv" --kind "$k" -o "$OUT/rheology-$k.png"
 done

@@ -189,7 +189,7 @@ pub struct FitStats {
 /// A closed range `[lo, hi]` of packing fraction and of shear rate; `None` keeps all.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct Window {
-    /// Kept packing fractions.
+    /// Kept packing fractions `[lo, hi]` (an infinite bound makes it one-sided).
     pub phi: Option<(Real, Real)>,
     /// Kept shear rates.
     pub gamma_dot: Option<(Real, Real)>,
@@ -225,11 +225,9 @@ use lm::*;
 // ---------------------------------------------------------------------------------------------
 
 fn check_range(r: Option<(Real, Real)>, what: &'static str) -> Result<(), FitError> {
+    // Infinite bounds are one-sided windows; NaN or reversed bounds are errors.
     if let Some((lo, hi)) = r {
-        if !lo.is_finite() || !hi.is_finite() {
-            return Err(FitError::BadWindow(what));
-        }
-        if lo > hi {
+        if lo.is_nan() || hi.is_nan() || lo > hi {
             return Err(FitError::BadWindow(what));
         }
     }
@@ -251,8 +249,11 @@ fn positive(row: usize, field: &'static str, value: Real) -> Result<Real, FitErr
 
 impl Window {
     fn check(&self) -> Result<(), FitError> {
-        check_range(self.phi, "phi range must be finite with lo <= hi")?;
-        check_range(self.gamma_dot, "gamma_dot range must be finite with lo <= hi")
+        check_range(self.phi, "the phi range must have lo <= hi (infinite bounds: one-sided)")?;
+        check_range(
+            self.gamma_dot,
+            "the gamma_dot range must have lo <= hi (infinite bounds: one-sided)",
+        )
     }
 
     /// Whether row `row` with `(phi, gamma_dot)` is inside; `gamma_dot` is looked at (and must

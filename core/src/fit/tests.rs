@@ -364,6 +364,9 @@ fn bad_windows_and_options_are_errors() {
     assert!(matches!(collapse(&pts, &bad(reversed)), Err(FitError::BadWindow(_))));
     let nan = Window { phi: None, gamma_dot: Some((Real::NAN, 1.0)) };
     assert!(matches!(collapse(&pts, &bad(nan)), Err(FitError::BadWindow(_))));
+    // A one-sided window (what `--phi-min` alone gives) is accepted.
+    let open = Window { phi: Some((0.0, Real::INFINITY)), gamma_dot: None };
+    assert!(collapse(&pts, &bad(open)).is_ok(), "one-sided window refused");
     let neg_x = CollapseOptions { x_max: Some(-1.0), ..Default::default() };
     assert!(matches!(collapse(&pts, &neg_x), Err(FitError::BadWindow(_))));
     let one = CollapseOptions { refits: 1, ..Default::default() };
