@@ -226,10 +226,10 @@ use lm::*;
 
 fn check_range(r: Option<(Real, Real)>, what: &'static str) -> Result<(), FitError> {
     // Infinite bounds are one-sided windows; NaN or reversed bounds are errors.
-    if let Some((lo, hi)) = r {
-        if lo.is_nan() || hi.is_nan() || lo > hi {
-            return Err(FitError::BadWindow(what));
-        }
+    if let Some((lo, hi)) = r
+        && (lo.is_nan() || hi.is_nan() || lo > hi)
+    {
+        return Err(FitError::BadWindow(what));
     }
     Ok(())
 }
