@@ -121,6 +121,13 @@ fn evaluate(
     totals
 }
 
+/// Overdamped velocities of particle `i` of `state` under the elastic forces `f`.
+fn balance_velocities(sys: &System, state: &State, f: &ForceOutput, i: usize) -> (Vec3, Vec3) {
+    let sp = &sys.species.species[state.species[i] as usize];
+    let (g, k_d) = (sys.boxx.shear_rate, sys.model.k_d);
+    overdamped_velocities(sp, state.quat[i], state.pos[i].y, g, k_d, &f.force[i], &f.torque[i])
+}
+
 /// A running simulation.
 #[derive(Debug)]
 pub struct Simulation {
@@ -459,18 +466,9 @@ impl Simulation {
         );
         // Corrector.
         for i in 0..n {
-            let sp = &self.sys.species.species[self.state.species[i] as usize];
             let unwrap = Vec3::new(self.wraps[i] as Real * lift, 0.0, 0.0);
             let p = &self.pred;
-            let (v1, w1) = overdamped_velocities(
-                sp,
-                p.quat[i],
-                p.pos[i].y,
-                self.sys.boxx.shear_rate,
-                self.sys.model.k_d,
-                &self.pred_forces.force[i],
-                &self.pred_forces.torque[i],
-            );
+            let (v1, w1) = balance_velocities(&self.sys, p, &self.pred_forces, i);
             let v1 = v1 + unwrap;
             let s = &mut self.state;
             s.pos[i] += (s.vel[i] + v1) * (0.5 * dt);
@@ -486,20 +484,10 @@ impl Simulation {
     /// In overdamped dynamics the stored velocities are those of force balance at the current
     /// state; refresh them from the current forces.
     fn overdamped_velocities_of_current(&mut self) {
-        let s = &mut self.state;
-        for i in 0..s.len() {
-            let sp = &self.sys.species.species[s.species[i] as usize];
-            let (v, w) = overdamped_velocities(
-                sp,
-                s.quat[i],
-                s.pos[i].y,
-                self.sys.boxx.shear_rate,
-                self.sys.model.k_d,
-                &self.forces.force[i],
-                &self.forces.torque[i],
-            );
-            s.vel[i] = v;
-            s.omega[i] = w;
+        for i in 0..self.state.len() {
+            let (v, w) = balance_velocities(&self.sys, &self.state, &self.forces, i);
+            self.state.vel[i] = v;
+            self.state.omega[i] = w;
         }
     }
 
