@@ -102,7 +102,7 @@ fn cache_dir() -> PathBuf {
     target.join("bench-states")
 }
 
-const MAGIC: &[u8; 8] = b"SPHJBST1";
+const MAGIC: &[u8; 8] = b"SPHJBST2";
 
 fn encode(state: &State, strain: f64) -> Vec<u8> {
     let mut out = MAGIC.to_vec();
@@ -178,8 +178,17 @@ pub fn bench_simulation(
     sim
 }
 
-fn preshear(mut sys: System, state: State) -> (State, f64) {
+/// Shears the seeded start at `1e-2` to strain 1, then adapts it to the benchmark rate. The
+/// start's velocities are put on the `1e-2` flow first: under Lees-Edwards the mean velocity
+/// is set by the start, and a start on the slower flow would keep a uniform drift of about
+/// `-1e-2 L_y / 2` through the whole benchmark (it did before this was fixed, and the fast
+/// particles made the neighbour list rebuild every 20 steps).
+fn preshear(mut sys: System, mut state: State) -> (State, f64) {
     sys.boxx.shear_rate = 1e-2;
+    for i in 0..state.len() {
+        state.vel[i] = sys.boxx.flow_velocity(state.pos[i].y);
+        state.omega[i] = Vec3::new(0.0, 0.0, -0.5 * sys.boxx.shear_rate);
+    }
     let mut sim = Simulation::new(
         sys,
         state,

@@ -282,15 +282,28 @@ impl Simulation {
 
     /// Stops the drive for a relaxation: the affine flow `gamma_dot y e_x` and its vorticity
     /// spin `-gamma_dot/2 e_z` are removed from every particle's velocities (the non-affine
-    /// fluctuations are kept), then the shear rate is set to 0. Without this, an inertial run
-    /// would carry the whole flow profile into the "relaxation" and its kinetic pressure would
-    /// decay only by momentum diffusion.
+    /// fluctuations are kept), then the centre-of-mass velocity that remains is removed, and
+    /// the shear rate is set to 0. Without the first, an inertial run would carry the whole
+    /// flow profile into the "relaxation" and its kinetic pressure would decay only by
+    /// momentum diffusion. Without the second, a uniform drift would never decay (contact
+    /// forces conserve momentum) and would hold the kinetic pressure at a floor: the mean
+    /// velocity under Lees-Edwards shear is set by the start and random-walks with every
+    /// crossing of the y boundary (each changes a particle's `v_x` by `gamma_dot L_y`), so it
+    /// is not the `gamma_dot L_y / 2` that subtracting `gamma_dot y` assumes.
     pub fn stop_shear(&mut self) {
         let g = self.sys.boxx.shear_rate;
+        let (mut momentum, mut mass) = (Vec3::zeros(), 0.0);
         for i in 0..self.state.len() {
             let flow = self.sys.boxx.flow_velocity(self.state.pos[i].y);
             self.state.vel[i] -= flow;
             self.state.omega[i].z += 0.5 * g;
+            let m = self.sys.species.species[self.state.species[i] as usize].mass;
+            momentum += self.state.vel[i] * m;
+            mass += m;
+        }
+        let drift = momentum / mass;
+        for v in &mut self.state.vel {
+            *v -= drift;
         }
         self.set_shear_rate(0.0);
     }

@@ -63,6 +63,11 @@
 //!    below `1%` of it at the end, kinetic energy per particle below the initial elastic
 //!    energy, final `max_overlap < 0.2`, and the mean pressure over strain `[0.1, 0.2]` changes
 //!    by less than `5%` when `dt` is halved.
+//! 9. **Stopping the shear.** `Simulation::stop_shear` on a sheared packing (64 particles,
+//!    `alpha = 1.3`, `phi = 0.60`, `gamma_dot = 1e-2`, 400 steps) to which a uniform drift
+//!    `(0.3, -0.2, 0.1)` was added: afterwards the total momentum is `< 1e-14 sum m |v|`, the
+//!    relative velocities of all pairs are those before minus the affine flow's
+//!    (`1e-14`), `omega_z` rose by `gamma_dot / 2` exactly, and the shear rate is 0.
 
 use spherojam_core::contact::{ContactOptions, contact};
 use spherojam_core::force::{Dissipation, Model, SerialBackend, System};
@@ -822,4 +827,44 @@ fn default_time_step_is_stable_for_a_dense_sheared_packing() {
             100.0 * change
         );
     }
+}
+
+#[test]
+fn stop_shear_removes_the_flow_and_the_drift() {
+    let rate = 1e-2;
+    let (sys, state) =
+        sheared_mixture(&Mixture::new(64, 0.60, 1.3), Model::default(), rate, 7).unwrap();
+    let mut sim = Simulation::new(
+        sys,
+        state,
+        NeighborList::new(DEFAULT_SKIN),
+        Box::new(SerialBackend::new()),
+        DEFAULT_DT,
+        Dynamics::Inertial,
+    )
+    .unwrap();
+    for _ in 0..400 {
+        sim.step().unwrap();
+    }
+    let drift = Vec3::new(0.3, -0.2, 0.1);
+    for v in &mut sim.state.vel {
+        *v += drift;
+    }
+    let before = sim.state.clone();
+    sim.stop_shear();
+    let s = &sim.state;
+    let mass = |i: usize| sim.sys.species.species[s.species[i] as usize].mass;
+    let p: Vec3 = (0..s.len()).map(|i| s.vel[i] * mass(i)).sum();
+    let scale: f64 = (0..s.len()).map(|i| before.vel[i].norm() * mass(i)).sum();
+    assert!(p.norm() < 1e-14 * scale, "total momentum {p:?} after stop_shear (scale {scale})");
+    for i in 0..s.len() {
+        assert_eq!(s.omega[i].z, before.omega[i].z + 0.5 * rate);
+        for j in 0..s.len() {
+            let flow = Vec3::new(rate * (before.pos[i].y - before.pos[j].y), 0.0, 0.0);
+            let expected = before.vel[i] - before.vel[j] - flow;
+            let got = s.vel[i] - s.vel[j];
+            assert!((got - expected).norm() < 1e-14, "relative velocity of {i}, {j}");
+        }
+    }
+    assert_eq!(sim.sys.boxx.shear_rate, 0.0);
 }
