@@ -89,11 +89,13 @@ shear_rate = [1e-4, 3e-4, 1e-3]" "strain = 5.0"
 phi = [0.76, 0.78]
 n = [64]
 shear_rate = [1e-4, 3e-4, 1e-3]" "strain = 5.0"
-  # (0.635 and 0.65 were added after the first five; appending keeps the point indices.)
+  # The protocol of the seed's section 2.3 at N = 1024: pre-shear at 2e-5 to strain 2, then
+  # relax. Each point is 2e6 steps (about half an hour of one core); the densities span the
+  # fit window phi >= 0.62 (below it the decay is gas-like) up to 0.675.
   spec relax relax "alpha = [1.2]
-phi = [0.60, 0.62, 0.64, 0.66, 0.675, 0.635, 0.65]
-n = [512]
-shear_rate = [1e-4]" "strain = 1.0
+phi = [0.62, 0.66, 0.635, 0.675, 0.65]
+n = [1024]
+shear_rate = [2e-5]" "strain = 2.0
 relax_time_max = 20000.0"
   BACKEND_ARGS=(--n 1024 --phi 0.65 --alpha 1.3 --shear-rate 1e-3 --strain 1.0 --sample-every 20)
   ORDER=4

@@ -89,7 +89,9 @@ fn killed_and_resumed_runs_are_byte_identical() {
         s ^= s << 13;
         s ^= s >> 7;
         s ^= s << 17;
-        let delay = Duration::from_millis(30 + s % 250);
+        // Growing with the attempt, so that a loaded machine (where a short run may not reach
+        // its next checkpoint between kills) still finishes within the attempts.
+        let delay = Duration::from_millis(30 + s % 250 + 40 * attempt);
         std::thread::sleep(delay);
         match child.try_wait().unwrap() {
             Some(status) => {

@@ -132,22 +132,32 @@ pub fn angular_velocity(sp: &Species, rot: &Mat3, l_body: &Vec3) -> Vec3 {
 /// by exactly the same angle. Second order, time-reversible, symplectic.
 #[inline]
 pub fn free_rotation(q: Quat, l: Vec3, inertia: &Vec3, h: Real) -> (Quat, Vec3) {
-    let (mut q, mut l) = (q, l);
+    // The rates `1/I_k` off the dependency chain of the five sub-rotations.
+    let rate = [1.0 / inertia.x, 1.0 / inertia.y, 1.0 / inertia.z];
+    let mut l = l;
+    let mut q = [q.w, q.x, q.y, q.z];
     for (k, f) in [(0, 0.5), (1, 0.5), (2, 1.0), (1, 0.5), (0, 0.5)] {
         // Body rotation by theta about e_k: q <- q [cos(theta/2), sin(theta/2) e_k], and the
         // body components of the fixed world vector L rotate by -theta.
-        let t = 0.5 * f * h * l[k] / inertia[k];
+        let t = (0.5 * f * h) * l[k] * rate[k];
         let (a, b) = ((k + 1) % 3, (k + 2) % 3);
         let d = 1.0 / (1.0 + t * t);
         let (c, s) = ((1.0 - t * t) * d, 2.0 * t * d);
         let (la, lb) = (l[a], l[b]);
         l[a] = c * la + s * lb;
         l[b] = c * lb - s * la;
-        let mut r = [0.0; 3];
-        r[k] = t;
-        q = (q * Quat { w: 1.0, x: r[0], y: r[1], z: r[2] }).normalized();
+        // q <- q (1 + t e_k) = q + t (q e_k): the Cayley quaternion unnormalised, whose norm
+        // sqrt(1 + t^2) only scales q; one normalisation after the five restores |q| = 1.
+        let [w, x, y, z] = q;
+        let qe = match k {
+            0 => [-x, w, z, -y],
+            1 => [-y, -z, w, x],
+            _ => [-z, y, -x, w],
+        };
+        q = core::array::from_fn(|m| q[m] + t * qe[m]);
     }
-    (q, l)
+    let [w, x, y, z] = q;
+    (Quat { w, x, y, z }.normalized(), l)
 }
 
 /// Overdamped velocities of a particle at height `y` under elastic force and torque.
