@@ -154,6 +154,41 @@ rl = [r for r in rl if r["phi"] >= PHI_MIN_RELAX - 1e-9]
 taus = [(r["phi"], r["tau"], r["tau_err"]) for r in rl]
 for phi, t, e in taus:
     add("6 relaxation", f"tau at phi = {phi}", "finite, error < tau/2", f"{t:.4g} ± {e:.2g}", math.isfinite(t) and t > 0 and e < t / 2)
+
+
+def decay(run_dir, p_min=1e-8, p_max=1e-4):
+    """The decay of one relaxation run, read from its time series (independently of the
+    engine's summary): decades of p in the fit window of ERRATA (1e-8 < p < 1e-4) and the rms
+    of ln p about its least-squares line there."""
+    t, lp = [], []
+    with open(os.path.join(run_dir, "timeseries.csv")) as f:
+        rd = csv.reader(f)
+        head = [h.split(" [")[0] for h in next(rd)]
+        it, ig, ip = head.index("time"), head.index("shear_rate"), head.index("p")
+        for row in rd:
+            p = float(row[ip])
+            if float(row[ig]) == 0.0 and p_min < p < p_max:
+                t.append(float(row[it]))
+                lp.append(math.log(p))
+    if len(t) < 3:
+        return 0.0, float("inf")
+    n = len(t)
+    mt, ml = sum(t) / n, sum(lp) / n
+    sxx = sum((x - mt) ** 2 for x in t)
+    slope = sum((x - mt) * (y - ml) for x, y in zip(t, lp)) / sxx
+    rms = math.sqrt(sum((y - ml - slope * (x - mt)) ** 2 for x, y in zip(t, lp)) / n)
+    return (max(lp) - min(lp)) / math.log(10.0), rms
+
+
+# "ln p linear in time over several decades": at least 2 decades of p in the fit window, and
+# ln p within 0.15 (rms) of one straight line over all of them.
+for r in rl:
+    try:
+        dec, rms = decay(r["dir"])  # relative to the repository root, where run.sh runs this
+    except OSError as e:
+        add("6 relaxation", f"ln p linear at phi = {r['phi']}", ">= 2 decades, rms(ln p - line) <= 0.15", f"unreadable: {e}", False)
+        continue
+    add("6 relaxation", f"ln p linear at phi = {r['phi']}", ">= 2 decades, rms(ln p - line) <= 0.15", f"{dec:.2f} decades, rms {rms:.3f}", dec >= 2.0 and rms <= 0.15)
 if len(taus) >= 2:
     add("6 relaxation", "tau grows towards jamming", "tau increasing in phi", ", ".join(f"{t:.3g}" for _, t, _ in taus), all(taus[i][1] < taus[i + 1][1] for i in range(len(taus) - 1)))
 rp = os.path.join(out, "relaxation.json")
@@ -189,16 +224,21 @@ except FileNotFoundError as e:
 # Report.
 # commands.tsv accumulates over invocations (a rerun resumes the sweeps): the time of a step
 # is the sum over invocations, listed in the order steps first appeared.
+# A fourth column names the commit the binary was built from (rows of runs before run.sh
+# recorded it carry what was written in by hand, or nothing).
 cmds = []
 with open(os.path.join(out, "commands.tsv")) as f:
     for line in f:
-        name, secs, cmd = line.rstrip("\n").split("\t", 2)
-        for k, (n0, s0, c0) in enumerate(cmds):
+        parts = line.rstrip("\n").split("\t")
+        name, secs, cmd = parts[0], parts[1], parts[2]
+        commit = parts[3] if len(parts) > 3 else ""
+        for k, (n0, s0, c0, m0) in enumerate(cmds):
             if (n0, c0) == (name, cmd):
-                cmds[k] = (n0, s0 + float(secs), c0)
+                commits = m0 if commit in m0.split(", ") or not commit else (f"{m0}, {commit}" if m0 else commit)
+                cmds[k] = (n0, s0 + float(secs), c0, commits)
                 break
         else:
-            cmds.append((name, float(secs), cmd))
+            cmds.append((name, float(secs), cmd, commit))
 total = sum(c[1] for c in cmds)
 
 
@@ -225,9 +265,9 @@ for c, q, e, m, p in rows:
 lines += ["", "## Commands and timings", "",
           "Seconds of wall time on this machine, summed over the invocations of `run.sh` that built",
           "`validation/out/` (a rerun resumes finished sweeps in no time and repeats the `--force` runs).", "",
-          "| step | seconds | command |", "| --- | --- | --- |"]
-for name, secs, cmd in cmds:
-    lines.append(f"| {name} | {secs:.1f} | `{cmd}` |")
+          "| step | seconds | commit | command |", "| --- | --- | --- | --- |"]
+for name, secs, cmd, commit in cmds:
+    lines.append(f"| {name} | {secs:.1f} | {commit} | `{cmd}` |")
 lines += ["", "## Plots", ""]
 import shutil
 plots = os.path.join(os.path.dirname(os.path.abspath(__file__)), f"plots-{mode}")

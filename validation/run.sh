@@ -11,8 +11,12 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 MODE=full
 if [ "${1:-}" = "--quick" ]; then MODE=quick; fi
+# The binary is built from this working tree (RUSTFLAGS is honoured, e.g. -C target-cpu=native)
+# unless SPHEROJAM_BIN names one; every command's row in commands.tsv records the commit.
+if [ -z "${SPHEROJAM_BIN:-}" ]; then cargo build --release -p spherojam; fi
 BIN="${SPHEROJAM_BIN:-target/release/spherojam}"
-if [ ! -x "$BIN" ]; then cargo build --release -p spherojam; fi
+COMMIT=$(git rev-parse --short HEAD 2>/dev/null || echo unknown)
+if ! git diff --quiet HEAD -- core backends cli 2>/dev/null; then COMMIT="$COMMIT+dirty"; fi
 OUT="validation/out/$MODE"
 mkdir -p "$OUT"
 JOBS="${SPHEROJAM_JOBS:-2}"
@@ -27,7 +31,7 @@ run() {
   echo "== $name: $*" >&2
   "$@"
   local t1; t1=$(date +%s.%N)
-  printf '%s\t%s\t%s\n' "$name" "$(python3 -c "print(round($t1 - $t0, 1))")" "$*" >> "$LOG"
+  printf '%s\t%s\t%s\t%s\n' "$name" "$(python3 -c "print(round($t1 - $t0, 1))")" "$*" "$COMMIT" >> "$LOG"
 }
 
 # spec NAME PROTOCOL GRID RUN: writes a sweep spec into $OUT.
@@ -90,13 +94,15 @@ phi = [0.76, 0.78]
 n = [64]
 shear_rate = [1e-4, 3e-4, 1e-3]" "strain = 5.0"
   # The protocol of the seed's section 2.3 at N = 1024: pre-shear at 2e-5 to strain 2, then
-  # relax. Each point is 2e6 steps (about half an hour of one core); the densities span the
-  # fit window phi >= 0.62 (below it the decay is gas-like) up to 0.675.
+  # relax until p < 1e-9 (or t = 6e4: tau reaches ~5e3 at 0.675, and "several decades" of
+  # the decay need ~10 tau). Each point is 2e6 steps of pre-shear, about half an hour of one
+  # core; the densities span the fit window phi >= 0.62 (below it the decay is gas-like) up
+  # to 0.675, in an order that leaves a usable fit after each pair of points.
   spec relax relax "alpha = [1.2]
 phi = [0.62, 0.66, 0.635, 0.675, 0.65]
 n = [1024]
 shear_rate = [2e-5]" "strain = 2.0
-relax_time_max = 20000.0"
+relax_time_max = 60000.0"
   BACKEND_ARGS=(--n 1024 --phi 0.65 --alpha 1.3 --shear-rate 1e-3 --strain 1.0 --sample-every 20)
   ORDER=4
 fi
