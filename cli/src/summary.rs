@@ -1,7 +1,8 @@
 //! `summary.json`: steady-state means with block-averaged standard errors (seed eq. 1.15,
 //! block size chosen from the data), computed from `timeseries.csv` itself so that a resumed
 //! run and an uninterrupted one give the same bytes. For `relax`, also the relaxation time from
-//! a fit of `ln p` against time and `tau_diss = 2 E / (sigma gamma_dot)` from the sheared part.
+//! a fit of `ln p` against time (with the decades of `p` it spans and its `R^2`, to judge how
+//! exponential the decay was) and `tau_diss = 2 E / (sigma gamma_dot)` from the sheared part.
 
 use crate::error::CliError;
 use serde_json::{Map, Value, json};
@@ -165,6 +166,12 @@ pub fn summarize(table: &Table, protocol: &str, transient: f64, fit: Option<(f64
                     "tau".into(),
                     json!({"mean": -1.0 / f.slope, "error": f.slope_error / (f.slope * f.slope)}),
                 );
+                // How much of an exponential the fit saw: decades of p, and the line's R^2.
+                let (lo, hi) = y.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+                    (a.min(v), b.max(v))
+                });
+                r.insert("decades".into(), json!((hi - lo) / std::f64::consts::LN_10));
+                r.insert("r_squared".into(), json!(f.r_squared));
             }
             Some(_) => {
                 r.insert("tau".into(), Value::Null);

@@ -328,6 +328,11 @@ fn relax_fits_a_relaxation_time() {
     assert!(tau > 0.0 && err > 0.0 && err < tau, "tau = {tau} +- {err}");
     assert!(r["points"].as_u64().unwrap() >= 10);
     assert!(r["tau_diss"]["mean"].as_f64().unwrap() > 0.0);
+    // The fit saw more than a decade of p inside its window (4 decades wide), and a decay
+    // (at phi = 0.55 a gas-like one, so R^2 is only asked to be that of a falling line).
+    let (decades, r2) = (r["decades"].as_f64().unwrap(), r["r_squared"].as_f64().unwrap());
+    assert!(decades > 1.0 && decades <= 4.0 + 1e-9, "decades {decades}");
+    assert!(r2 > 0.5 && r2 <= 1.0, "R^2 {r2}");
     // The relaxation rows have zero shear rate and the pressure fell by orders of magnitude.
     let ts = String::from_utf8(read(&d.join("timeseries.csv"))).unwrap();
     let rows: Vec<Vec<f64>> =

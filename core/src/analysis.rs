@@ -65,6 +65,9 @@ pub struct LineFit {
     pub intercept_error: Real,
     /// Number of points.
     pub points: usize,
+    /// Coefficient of determination `1 - RSS / sum (y - <y>)^2` (1 for points on the line;
+    /// NaN when every `y` is equal).
+    pub r_squared: Real,
 }
 
 /// Ordinary least squares; `None` with fewer than 3 points or all `x` equal.
@@ -92,12 +95,14 @@ pub fn line_fit(x: &[Real], y: &[Real]) -> Option<LineFit> {
         })
         .sum();
     let s2 = rss / (nf - 2.0);
+    let syy: Real = y[..n].iter().map(|b| (b - my) * (b - my)).sum();
     Some(LineFit {
         slope,
         slope_error: sqrt(s2 / sxx),
         intercept,
         intercept_error: sqrt(s2 * (1.0 / nf + mx * mx / sxx)),
         points: n,
+        r_squared: 1.0 - rss / syy,
     })
 }
 
@@ -118,6 +123,11 @@ mod tests {
         let f = line_fit(&x, &y).unwrap();
         assert!((f.slope + 0.5).abs() < 1e-14 && (f.intercept - 2.0).abs() < 1e-13);
         assert!(f.slope_error < 1e-14);
+        assert!((f.r_squared - 1.0).abs() < 1e-14);
+        // Scatter of +-0.1 about y = x: RSS = 0.04, S_yy = 6 (1/2)^2 + 0.04.
+        let g = line_fit(&[0.0, 0.0, 0.0, 1.0, 1.0, 1.0], &[-0.1, 0.0, 0.1, 0.9, 1.0, 1.1]).unwrap();
+        let expected = 1.0 - 0.04 / (6.0 * 0.25 + 0.04);
+        assert!((g.r_squared - expected).abs() < 1e-12, "{} vs {expected}", g.r_squared);
         assert!(line_fit(&[1.0, 1.0, 1.0], &[1.0, 2.0, 3.0]).is_none());
     }
 

@@ -373,7 +373,11 @@ impl Simulation {
         let n = self.state.len();
         let (dt, h) = (self.dt, 0.5 * self.dt);
         let chunk = n.div_ceil(self.backend.split(n).max(1)).max(1);
-        self.pred.clone_from(&self.state);
+        // The loop below writes every position, orientation and velocity of the predicted
+        // state; only its species (and lengths) must be those of the state.
+        if self.pred.len() != n || self.pred.species != self.state.species {
+            self.pred.clone_from(&self.state);
+        }
         self.spin.resize(n, Vec3::zeros());
         {
             // Half kick, drift, free rotation; the state the forces are evaluated at has the
