@@ -6,7 +6,7 @@
 //! fraction `phi = sum_i V_i / V`.
 
 use crate::lees_edwards::{BoxError, LeesEdwards};
-use crate::math::{Real, Vec3, cbrt};
+use crate::math::{Real, Vec3, cbrt, floor};
 use crate::rng::{Xoshiro256pp, uniform, unit_quaternion};
 use crate::shape::{Ellipsoid, ShapeError};
 use crate::species::{Species, SpeciesTable};
@@ -136,23 +136,40 @@ impl Mixture {
     }
 }
 
+/// Width (length units) of the slabs along z and y by which [`random_state`] orders its
+/// particles: about two diameters, so a particle's contact partners lie in its own and the
+/// neighbouring slabs.
+pub const ORDER_SLAB: Real = 2.0;
+
 /// A seeded random configuration: uniform positions and orientations (overlaps allowed: the
 /// particles are soft), velocities on the affine flow `gamma_dot y e_x`, angular velocities
 /// `-gamma_dot/2 e_z` (the vorticity of the flow). Same seed, same state, on every platform.
+///
+/// The particles (each with its species, drawn position and orientation) are numbered in
+/// space: by slab of width [`ORDER_SLAB`] along z, then along y, then by x. Neighbours are then
+/// near each other in memory, so the pair loops of large systems stay in cache; shear keeps
+/// the order of the slabs (it moves particles along x), so the locality lasts. Which particle
+/// gets which index is a labelling and changes no physics.
 pub fn random_state(species: Vec<u16>, boxx: &LeesEdwards, seed: u64) -> State {
     let mut rng = Xoshiro256pp::new(seed);
     let n = species.len();
     let l = boxx.lengths;
-    let mut pos = Vec::with_capacity(n);
-    let mut quat = Vec::with_capacity(n);
-    for _ in 0..n {
-        pos.push(Vec3::new(
+    let mut drawn = Vec::with_capacity(n);
+    for &s in &species {
+        let p = Vec3::new(
             uniform(&mut rng) * l.x,
             uniform(&mut rng) * l.y,
             uniform(&mut rng) * l.z,
-        ));
-        quat.push(unit_quaternion(&mut rng));
+        );
+        drawn.push((p, unit_quaternion(&mut rng), s));
     }
+    let slab = |x: Real| floor(x / ORDER_SLAB) as i64;
+    drawn.sort_by(|(a, _, _), (b, _, _)| {
+        (slab(a.z), slab(a.y)).cmp(&(slab(b.z), slab(b.y))).then(a.x.total_cmp(&b.x))
+    });
+    let pos: Vec<Vec3> = drawn.iter().map(|d| d.0).collect();
+    let quat = drawn.iter().map(|d| d.1).collect();
+    let species = drawn.iter().map(|d| d.2).collect();
     let vel = pos.iter().map(|p| boxx.flow_velocity(p.y)).collect();
     let omega = (0..n).map(|_| Vec3::new(0.0, 0.0, -0.5 * boxx.shear_rate)).collect();
     State { pos, vel, quat, omega, species }
@@ -208,10 +225,21 @@ mod tests {
         let a = random_state(species.clone(), &boxx, 5);
         let b = random_state(species.clone(), &boxx, 5);
         assert_eq!(a, b);
-        assert_ne!(a.hash(), random_state(species, &boxx, 6).hash());
+        assert_ne!(a.hash(), random_state(species.clone(), &boxx, 6).hash());
         for i in 0..a.len() {
             assert_eq!(a.vel[i].x, 0.01 * a.pos[i].y);
             assert_eq!(a.omega[i].z, -0.005);
         }
+        // Numbered in space (z slabs, then y slabs, then x), the species only relabelled.
+        let key = |i: usize| {
+            let p = a.pos[i];
+            ((p.z / ORDER_SLAB).floor(), (p.y / ORDER_SLAB).floor(), p.x)
+        };
+        for i in 1..a.len() {
+            assert!(key(i - 1) <= key(i), "particles {} and {i} out of order", i - 1);
+        }
+        let big = |s: &[u16]| s.iter().filter(|&&k| k == 1).count();
+        assert_eq!(big(&a.species), big(&species));
+        assert_eq!(a.len(), species.len());
     }
 }
