@@ -198,7 +198,9 @@ rp = os.path.join(out, "relaxation.json")
 if os.path.exists(rp):
     with open(rp) as f:
         r = json.load(f)
-    add("6 relaxation", "fit tau = A (phi_J - phi)^-beta", "converged", f"phi_J {r['phi_J']['value']:.4f} ± {r['phi_J']['error']:.2g}, beta {r['beta']['value']:.2f} ± {r['beta']['error']:.2g}", True)
+    # One decay's slope error ignores the scatter between runs: errors scaled by sqrt(chi2/dof).
+    s6 = math.sqrt(max(r["stats"]["chi2_per_dof"], 1.0))
+    add("6 relaxation", "fit tau = A (phi_J - phi)^-beta", "converged", f"phi_J {r['phi_J']['value']:.4f} ± {s6 * r['phi_J']['error']:.2g}, beta {r['beta']['value']:.2f} ± {s6 * r['beta']['error']:.2g} (errors x sqrt(chi2/dof))", True)
 elif not quick or len(taus) > 3:
     add("6 relaxation", "fit tau = A (phi_J - phi)^-beta", "converged", "fit failed", False)
 
@@ -228,7 +230,10 @@ except FileNotFoundError as e:
 # commands.tsv accumulates over invocations (a rerun resumes the sweeps): the time of a step
 # is the sum over invocations, listed in the order steps first appeared.
 # A fourth column names the commit the binary was built from (rows of runs before run.sh
-# recorded it carry what was written in by hand, or nothing).
+# recorded it carry what was written in by hand, or nothing). A sweep's time is the sum over
+# invocations (each resumes where the last stopped); every other step reruns in full each
+# time, so its time is that of its latest invocation.
+SWEEPS = {"sphere", "rheology", "scaling", "scaling-wide", "relax"}
 cmds = []
 with open(os.path.join(out, "commands.tsv")) as f:
     for line in f:
@@ -238,7 +243,7 @@ with open(os.path.join(out, "commands.tsv")) as f:
         for k, (n0, s0, c0, m0) in enumerate(cmds):
             if (n0, c0) == (name, cmd):
                 commits = m0 if commit in m0.split(", ") or not commit else (f"{m0}, {commit}" if m0 else commit)
-                cmds[k] = (n0, s0 + float(secs), c0, commits)
+                cmds[k] = (n0, s0 + float(secs) if name in SWEEPS else float(secs), c0, commits)
                 break
         else:
             cmds.append((name, float(secs), cmd, commit))
@@ -266,8 +271,9 @@ lines = [
 for c, q, e, m, p in rows:
     lines.append(f"| {c} | {q} | {e} | {m} | {'pass' if p else '**FAIL**'} |")
 lines += ["", "## Commands and timings", "",
-          "Seconds of wall time on this machine, summed over the invocations of `run.sh` that built",
-          "`validation/out/` (a rerun resumes finished sweeps in no time and repeats the `--force` runs).", "",
+          "Seconds of wall time on this machine: for a sweep the sum over the invocations of `run.sh` that built",
+          "`validation/out/` (a rerun resumes it where it stopped), for every other step its latest invocation",
+          "(those rerun in full). `commit` is the commit the binary was built from, for each invocation that ran the step.", "",
           "| step | seconds | commit | command |", "| --- | --- | --- | --- |"]
 for name, secs, cmd, commit in cmds:
     lines.append(f"| {name} | {secs:.1f} | {commit} | `{cmd}` |")
@@ -313,20 +319,24 @@ if not quick:
                      "polynomial orders 3 to 5 gives phi_J 0.738 to 0.767 and beta 5.3 to 7.0, and without the densities below 0.60 "
                      "0.727 and 4.6, while for spheres the same refits stay within 0.637 to 0.645 (beta 2.4 to 2.9). Rates down to "
                      "1e-5 (ten times longer runs) would be needed to close the gap.")
-    if rx:
+    if rx and rl:
         pj, b, st = rx["phi_J"], rx["beta"], rx["stats"]
         scale = math.sqrt(max(st["chi2_per_dof"], 1.0))
         ej, eb = pj["error"] * scale, b["error"] * scale
-        lines.append(f"* **Relaxation, alpha = 1.2** (N = 512, pre-shear at 1e-4 to strain 1, 0.62 <= phi <= 0.675): phi_J = "
+        ns = sorted({int(r["n"]) for r in rl})
+        rates = sorted({r["shear_rate"] for r in rl})
+        with open(os.path.join(out, "relax.toml")) as f:
+            strain = next((l.split("=")[1].strip() for l in f if l.startswith("strain")), "?")
+        phis = [r["phi"] for r in rl]
+        lines.append(f"* **Relaxation, alpha = 1.2** (N = {', '.join(map(str, ns))}, pre-shear at {', '.join(f'{g:g}' for g in rates)} "
+                     f"to strain {strain}, {min(phis)} <= phi <= {max(phis)}, one run per density): phi_J = "
                      f"{pj['value']:.4f}, beta = {b['value']:.2f}. Each tau's error is that of one decay's slope and ignores the scatter "
                      f"between runs, so chi2/dof = {st['chi2_per_dof']:.3g}; scaled by sqrt(chi2/dof) the errors are {ej:.2g} and {eb:.2g}: "
                      f"{apart(pj['value'], ej, 0.705):.1f} and {apart(b['value'], eb, 4.16):.1f} errors from the seed's graphical 0.705 and 4.16. "
-                     "The seed relaxes N = 16384 after pre-shearing at a lower rate (the issue asks for 2e-5) and reads tau off a figure; tau "
-                     "depends on the pre-shear rate (the seed's section 1.1.3) and our densest point (0.675) sits close to the fitted phi_J, "
-                     "so it alone fixes most of the fit. One seed per density and the smaller system make this the weakest comparison.")
+                     "The seed relaxes N = 16384 and reads phi_J and beta off a log-log plot; tau depends on the pre-shear rate (the seed's "
+                     "section 1.1.3: it grows with it) and on the system size near phi_J, and our densest point (0.675) weighs most in the fit.")
     lines += ["", "The seed's phi_J and beta are read off figures ('~') without errors, so every distance above is in our",
-              "errors only. Below phi = 0.62 the relaxation is gas-like (tau falls as phi grows: the point at 0.60 is listed",
-              "but not fitted)."]
+              "errors only. Below phi = 0.62 the relaxation is gas-like (tau falls as phi grows), so the relaxation fit starts there."]
 report = os.path.join(os.path.dirname(out.rstrip("/")), "..", f"report{'-quick' if quick else ''}.md")
 with open(os.path.normpath(report), "w") as f:
     f.write("\n".join(lines) + "\n")

@@ -97,9 +97,9 @@ shear_rate = [1e-4, 3e-4, 1e-3]" "strain = 5.0"
   # relax until p < 1e-9 (or t = 6e4: tau reaches ~5e3 at 0.675, and "several decades" of
   # the decay need ~10 tau). Each point is 2e6 steps of pre-shear, about half an hour of one
   # core; the densities span the fit window phi >= 0.62 (below it the decay is gas-like) up
-  # to 0.675, in an order that leaves a usable fit after each pair of points.
+  # to 0.675, longest first (0.675 relaxes ~15 minutes more), so that two jobs stay busy.
   spec relax relax "alpha = [1.2]
-phi = [0.62, 0.66, 0.635, 0.675, 0.65]
+phi = [0.675, 0.62, 0.635, 0.65, 0.66]
 n = [1024]
 shear_rate = [2e-5]" "strain = 2.0
 relax_time_max = 60000.0"

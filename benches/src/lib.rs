@@ -102,7 +102,7 @@ fn cache_dir() -> PathBuf {
     target.join("bench-states")
 }
 
-const MAGIC: &[u8; 8] = b"SPHJBST2";
+const MAGIC: &[u8; 8] = b"SPHJBST3";
 
 fn encode(state: &State, strain: f64) -> Vec<u8> {
     let mut out = MAGIC.to_vec();
