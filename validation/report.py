@@ -240,13 +240,19 @@ with open(os.path.join(out, "commands.tsv")) as f:
         parts = line.rstrip("\n").split("\t")
         name, secs, cmd = parts[0], parts[1], parts[2]
         commit = parts[3] if len(parts) > 3 else ""
+        # The commits that did the work: for a sweep those of invocations that ran points
+        # (not the ones that found it finished), otherwise the latest.
+        worked = name not in SWEEPS or float(secs) >= 1.0
         for k, (n0, s0, c0, m0) in enumerate(cmds):
             if (n0, c0) == (name, cmd):
-                commits = m0 if commit in m0.split(", ") or not commit else (f"{m0}, {commit}" if m0 else commit)
-                cmds[k] = (n0, s0 + float(secs) if name in SWEEPS else float(secs), c0, commits)
+                if name in SWEEPS:
+                    add_c = worked and commit and commit not in m0.split(", ")
+                    cmds[k] = (n0, s0 + float(secs), c0, f"{m0}, {commit}" if add_c and m0 else (commit if add_c else m0))
+                else:
+                    cmds[k] = (n0, float(secs), c0, commit)
                 break
         else:
-            cmds.append((name, float(secs), cmd, commit))
+            cmds.append((name, float(secs), cmd, commit if worked else ""))
 total = sum(c[1] for c in cmds)
 
 
