@@ -167,9 +167,9 @@ pub fn summarize(table: &Table, protocol: &str, transient: f64, fit: Option<(f64
                     json!({"mean": -1.0 / f.slope, "error": f.slope_error / (f.slope * f.slope)}),
                 );
                 // How much of an exponential the fit saw: decades of p, and the line's R^2.
-                let (lo, hi) = y.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
-                    (a.min(v), b.max(v))
-                });
+                let (lo, hi) = y
+                    .iter()
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
                 r.insert("decades".into(), json!((hi - lo) / std::f64::consts::LN_10));
                 r.insert("r_squared".into(), json!(f.r_squared));
             }

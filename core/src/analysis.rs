@@ -125,7 +125,8 @@ mod tests {
         assert!(f.slope_error < 1e-14);
         assert!((f.r_squared - 1.0).abs() < 1e-14);
         // Scatter of +-0.1 about y = x: RSS = 0.04, S_yy = 6 (1/2)^2 + 0.04.
-        let g = line_fit(&[0.0, 0.0, 0.0, 1.0, 1.0, 1.0], &[-0.1, 0.0, 0.1, 0.9, 1.0, 1.1]).unwrap();
+        let g =
+            line_fit(&[0.0, 0.0, 0.0, 1.0, 1.0, 1.0], &[-0.1, 0.0, 0.1, 0.9, 1.0, 1.1]).unwrap();
         let expected = 1.0 - 0.04 / (6.0 * 0.25 + 0.04);
         assert!((g.r_squared - expected).abs() < 1e-12, "{} vs {expected}", g.r_squared);
         assert!(line_fit(&[1.0, 1.0, 1.0], &[1.0, 2.0, 3.0]).is_none());

@@ -156,11 +156,8 @@ pub fn random_state(species: Vec<u16>, boxx: &LeesEdwards, seed: u64) -> State {
     let l = boxx.lengths;
     let mut drawn = Vec::with_capacity(n);
     for &s in &species {
-        let p = Vec3::new(
-            uniform(&mut rng) * l.x,
-            uniform(&mut rng) * l.y,
-            uniform(&mut rng) * l.z,
-        );
+        let p =
+            Vec3::new(uniform(&mut rng) * l.x, uniform(&mut rng) * l.y, uniform(&mut rng) * l.z);
         drawn.push((p, unit_quaternion(&mut rng), s));
     }
     let slab = |x: Real| floor(x / ORDER_SLAB) as i64;
