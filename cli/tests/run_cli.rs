@@ -47,7 +47,7 @@ fn without_start_time(p: &Path) -> String {
         .join("\n")
 }
 
-/// About 6000 steps of 128 particles: long enough to be killed several times.
+/// About 18000 steps of 128 particles (1-2 s): long enough to be killed several times.
 const KILLABLE: [&str; 16] = [
     "--n",
     "128",
@@ -56,7 +56,7 @@ const KILLABLE: [&str; 16] = [
     "--shear-rate",
     "5e-3",
     "--strain",
-    "1.5",
+    "4.5",
     "--sample-every",
     "7",
     "--snapshot-every",
@@ -91,7 +91,7 @@ fn killed_and_resumed_runs_are_byte_identical() {
         s ^= s << 17;
         // Growing with the attempt, so that a loaded machine (where a short run may not reach
         // its next checkpoint between kills) still finishes within the attempts.
-        let delay = Duration::from_millis(30 + s % 250 + 40 * attempt);
+        let delay = Duration::from_millis(30 + s % 250 + 20 * attempt);
         std::thread::sleep(delay);
         match child.try_wait().unwrap() {
             Some(status) => {
@@ -107,6 +107,7 @@ fn killed_and_resumed_runs_are_byte_identical() {
         }
     }
     assert!(finished, "the run never finished");
+    println!("{kills} kills before the run finished");
     assert!(kills >= 3, "only {kills} kills landed: the run is too short for this test");
     for f in ["timeseries.csv", "snapshots.xyz", "summary.json"] {
         let (a, b) = (read(&reference.join(f)), read(&victim.join(f)));
