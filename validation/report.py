@@ -181,11 +181,12 @@ def decay(run_dir, p_min=1e-8, p_max=1e-4):
     return (max(lp) - min(lp)) / math.log(10.0), math.sqrt(ss_res / n), 1.0 - ss_res / ss_tot
 
 
-# "ln p linear in time over several decades": at least 2 decades of p in the fit window, and
+# "ln p linear in time over several decades" (full mode: the quick runs stop at t = 3000 and
+# test only the trend of tau): at least 2 decades of p in the fit window, and
 # one straight line explaining at least 98% of the variance of ln p over all of them (near
 # p ~ 1e-8 the decay is punctuated by rearrangements that kick p up by a factor ~2, which
 # dominate the rms, so the rms is reported but not thresholded).
-for r in rl:
+for r in rl if not quick else []:
     try:
         dec, rms, r2 = decay(r["dir"])  # relative to the repository root, where run.sh runs this
     except OSError as e:
