@@ -1,9 +1,27 @@
 //! Shared helpers of the cross-crate test suites: the reference contact cases of
-//! `../shared/ref/` and a few geometry generators.
+//! `../shared/ref/`, a few geometry generators and the default serial simulation.
 
 use serde_json::Value;
+use spherojam_core::force::{SerialBackend, System};
+use spherojam_core::integrate::{DEFAULT_DT, Dynamics};
+use spherojam_core::neighbor::{DEFAULT_SKIN, NeighborList};
+use spherojam_core::simulation::{SimError, Simulation};
+use spherojam_core::state::State;
 use spherojam_core::{Ellipsoid, Quat, Vec3};
 use std::path::PathBuf;
+
+/// The simulation most suites start from: `sys` and `state` on the serial backend, with a list
+/// of the default skin, `DEFAULT_DT` and inertial dynamics.
+pub fn serial_simulation(sys: System, state: State) -> Result<Simulation, SimError> {
+    Simulation::new(
+        sys,
+        state,
+        NeighborList::new(DEFAULT_SKIN),
+        Box::new(SerialBackend::new()),
+        DEFAULT_DT,
+        Dynamics::Inertial,
+    )
+}
 
 /// The `shared/` directory beside the repository (override with `SPHEROJAM_SHARED`).
 pub fn shared_dir() -> PathBuf {

@@ -21,15 +21,7 @@ fn system(n: usize, alpha: f64, seed: u64) -> (System, State) {
 /// A state sheared for `steps` steps with the serial backend.
 fn sheared(n: usize, alpha: f64, steps: usize) -> Simulation {
     let (sys, state) = system(n, alpha, 7);
-    let mut sim = Simulation::new(
-        sys,
-        state,
-        NeighborList::new(DEFAULT_SKIN),
-        Box::new(SerialBackend::new()),
-        DEFAULT_DT,
-        Dynamics::Inertial,
-    )
-    .unwrap();
+    let mut sim = spherojam_tests::serial_simulation(sys, state).unwrap();
     for _ in 0..steps {
         sim.step().unwrap();
     }

@@ -834,15 +834,7 @@ fn stop_shear_removes_the_flow_and_the_drift() {
     let rate = 1e-2;
     let (sys, state) =
         sheared_mixture(&Mixture::new(64, 0.60, 1.3), Model::default(), rate, 7).unwrap();
-    let mut sim = Simulation::new(
-        sys,
-        state,
-        NeighborList::new(DEFAULT_SKIN),
-        Box::new(SerialBackend::new()),
-        DEFAULT_DT,
-        Dynamics::Inertial,
-    )
-    .unwrap();
+    let mut sim = spherojam_tests::serial_simulation(sys, state).unwrap();
     for _ in 0..400 {
         sim.step().unwrap();
     }

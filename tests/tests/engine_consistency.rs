@@ -69,15 +69,8 @@ fn simulation(n: usize, phi: f64, alpha: f64, rate: f64, seed: u64) -> Simulatio
     let mix = Mixture::new(n, phi, alpha);
     let (sys, state) = sheared_mixture(&mix, Model::default(), rate, seed)
         .unwrap_or_else(|e| panic!("mixture n={n} phi={phi} alpha={alpha}: {e}"));
-    Simulation::new(
-        sys,
-        state,
-        NeighborList::new(DEFAULT_SKIN),
-        Box::new(SerialBackend::new()),
-        DEFAULT_DT,
-        Dynamics::Inertial,
-    )
-    .unwrap_or_else(|e| panic!("simulation n={n} phi={phi} alpha={alpha}: {e}"))
+    spherojam_tests::serial_simulation(sys, state)
+        .unwrap_or_else(|e| panic!("simulation n={n} phi={phi} alpha={alpha}: {e}"))
 }
 
 /// A simulation sheared for `steps` steps, with the forces of its final state evaluated.

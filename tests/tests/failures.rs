@@ -1,9 +1,7 @@
 //! Contract: a run that goes non-finite or overlaps deeper than the model represents stops with
 //! a typed error naming the step and the particle(s), instead of continuing with garbage.
 
-use spherojam_core::force::{Model, SerialBackend};
-use spherojam_core::integrate::{DEFAULT_DT, Dynamics};
-use spherojam_core::neighbor::{DEFAULT_SKIN, NeighborList};
+use spherojam_core::force::Model;
 use spherojam_core::setup::{Mixture, sheared_mixture};
 use spherojam_core::simulation::{MIN_MU, SimError, Simulation};
 use spherojam_core::{Real, Vec3};
@@ -11,15 +9,7 @@ use spherojam_core::{Real, Vec3};
 fn sim() -> Simulation {
     let (sys, state) =
         sheared_mixture(&Mixture::new(64, 0.6, 1.3), Model::default(), 1e-3, 3).unwrap();
-    Simulation::new(
-        sys,
-        state,
-        NeighborList::new(DEFAULT_SKIN),
-        Box::new(SerialBackend::new()),
-        DEFAULT_DT,
-        Dynamics::Inertial,
-    )
-    .unwrap()
+    spherojam_tests::serial_simulation(sys, state).unwrap()
 }
 
 #[test]
