@@ -16,14 +16,12 @@ use crate::math::Real;
 /// never the binding stop in practice.
 pub const MAX_ITERATIONS: u32 = 96;
 
-/// A Newton step below this size is taken and ends the iteration, without an evaluation to
-/// confirm it: near the root Newton's error squares each step (`e' ~ C e^2`, with `C` of
-/// order 1 for the PW function of moderate aspect ratios), so the iterate after such a step
-/// is within about `C 1e-18` of the root, below `f64` round-off of `lambda`; `mu` is
-/// stationary in `lambda` and is off by less still. (A tolerance of `1e-13` would confirm,
-/// at one more evaluation per pair: 2.9 instead of 2.0 per pair from the previous
-/// step's `lambda`, 3.7 instead of 3.25 from a cold start, on the sheared bench state.)
-pub(crate) const STEP_TOLERANCE: Real = 1e-9;
+/// Newton steps below this size end the iteration: the next step would be below `1e-24`.
+/// (A looser `1e-9`, taken without a confirming evaluation, saves one evaluation per pair
+/// but let the spheroid and general paths differ by 1.3e-12 in `f_A` on a proptest geometry
+/// of aspect ratio ~6, where Newton's constant is large: the contract of
+/// `tests/contact_properties.rs` is 1e-12, so the tolerance stays here.)
+pub(crate) const STEP_TOLERANCE: Real = 1e-13;
 
 /// What one evaluation returns.
 #[derive(Clone, Copy, Debug)]
