@@ -9,7 +9,9 @@
 //! * on random geometries (alpha in [0.1, 10], mu from 0.2 to 1.3): finite outputs, fewer than
 //!   `MAX_ITERATIONS` evaluations, `F(lambda) >= F(l)` on a grid (with `F` computed here by a
 //!   plain 3x3 inverse), `mu` homogeneous of degree 1 in the separation, and the spheroid path
-//!   equal to the general path within 1e-12 relative (1e-13 typical).
+//!   equal to the general path within 1e-12 relative (1e-13 typical), forces and torques within
+//!   `max(1e-12, 2e-14 ratio^2 / (1 - mu))` (`ratio` the largest over the smallest semi-axis:
+//!   the paths invert `G` differently, and the force carries the factor `1 - mu`).
 
 use proptest::prelude::*;
 use spherojam_core::contact::solve::MAX_ITERATIONS;
@@ -336,9 +338,16 @@ proptest! {
         prop_assert!((s.lambda - g.lambda).abs() <= 1e-12, "lambda {} vs {}", s.lambda, g.lambda);
         prop_assert!(rel(&s.lever_a, &g.lever_a) <= 1e-12, "lever {:?} vs {:?}", s.lever_a, g.lever_a);
         if g.mu < 1.0 - 1e-3 {
-            prop_assert!(rel(&s.f_a, &g.f_a) <= 1e-12, "f_A {:?} vs {:?}", s.f_a, g.f_a);
+            // The two paths invert G differently (Woodbury vs 3x3), so their forces differ by
+            // round-off times G's condition number, ~ (largest / smallest semi-axis)^2, and
+            // times 1 / (1 - mu) from the factor (1 - mu) of the force: needles of aspect ratio
+            // ~7 reach 1.5e-12 at mu = 0.987.
+            let axes = [p.sa.a, p.sa.b, p.sa.c, p.sb.a, p.sb.b, p.sb.c];
+            let ratio = axes.iter().cloned().fold(0.0, f64::max) / axes.iter().cloned().fold(f64::INFINITY, f64::min);
+            let tol = (2e-14 * ratio * ratio / (1.0 - g.mu)).max(1e-12);
+            prop_assert!(rel(&s.f_a, &g.f_a) <= tol, "f_A {:?} vs {:?} (tolerance {tol:e})", s.f_a, g.f_a);
             let lever = s.lever_a.norm() * s.f_a.norm();
-            prop_assert!((s.tau_a - g.tau_a).norm() <= 1e-12 * lever);
+            prop_assert!((s.tau_a - g.tau_a).norm() <= tol * lever);
         }
     }
 }
