@@ -17,10 +17,11 @@ use crate::math::Real;
 pub const MAX_ITERATIONS: u32 = 96;
 
 /// Newton steps below this size end the iteration: the next step would be below `1e-24`.
-/// (A looser `1e-9`, taken without a confirming evaluation, saves one evaluation per pair
-/// but let the spheroid and general paths differ by 1.3e-12 in `f_A` on a proptest geometry
-/// of aspect ratio ~6, where Newton's constant is large: the contract of
-/// `tests/contact_properties.rs` is 1e-12, so the tolerance stays here.)
+/// (A looser `1e-9`, taken without a confirming evaluation, saves one evaluation per pair,
+/// about 8 % of a step. It was tried and reverted after a proptest of
+/// `tests/contact_properties.rs` found the spheroid and general paths 1.3e-12 apart in `f_A`;
+/// the same test then failed at `1e-13` too, on needles, from the conditioning of `G`, so
+/// that failure may not have been the tolerance's. Re-enabling it needs that checked.)
 pub(crate) const STEP_TOLERANCE: Real = 1e-13;
 
 /// What one evaluation returns.
