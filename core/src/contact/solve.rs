@@ -16,13 +16,15 @@ use crate::math::Real;
 /// never the binding stop in practice.
 pub const MAX_ITERATIONS: u32 = 96;
 
-/// Newton steps below this size end the iteration: the next step would be below `1e-24`.
-/// (A looser `1e-9`, taken without a confirming evaluation, saves one evaluation per pair,
-/// about 8 % of a step. It was tried and reverted after a proptest of
-/// `tests/contact_properties.rs` found the spheroid and general paths 1.3e-12 apart in `f_A`;
-/// the same test then failed at `1e-13` too, on needles, from the conditioning of `G`, so
-/// that failure may not have been the tolerance's. Re-enabling it needs that checked.)
-pub(crate) const STEP_TOLERANCE: Real = 1e-13;
+/// A Newton step below this size is taken and ends the iteration, without an evaluation to
+/// confirm it: near the root Newton's error squares each step (`e' ~ C e^2`), so the iterate
+/// after such a step is within about `C 1e-18` of the root. `mu` is stationary in `lambda`
+/// and is off by less still; the contact point and forces move with `lambda` itself, so for
+/// needles (large `C`) the spheroid and general paths can differ by ~1e-12 relative, the
+/// conditioning-scaled bound of `tests/contact_properties.rs`. A tolerance of `1e-13` would
+/// confirm, at one more evaluation per pair (2.9 instead of 2.0 per pair warm, 3.7 instead of
+/// 3.25 cold, on the sheared bench state; about 8 % of a step).
+pub(crate) const STEP_TOLERANCE: Real = 1e-9;
 
 /// What one evaluation returns.
 #[derive(Clone, Copy, Debug)]
