@@ -9,9 +9,11 @@
 //! * on random geometries (alpha in [0.1, 10], mu from 0.2 to 1.3): finite outputs, fewer than
 //!   `MAX_ITERATIONS` evaluations, `F(lambda) >= F(l)` on a grid (with `F` computed here by a
 //!   plain 3x3 inverse), `mu` homogeneous of degree 1 in the separation, and the spheroid path
-//!   equal to the general path within 1e-12 relative (1e-13 typical), forces and torques within
-//!   `max(1e-12, 2e-14 ratio^2 / (1 - mu))` (`ratio` the largest over the smallest semi-axis:
-//!   the paths invert `G` differently, and the force carries the factor `1 - mu`).
+//!   equal to the general path: `mu` within `max(1e-13, 1e-14 ratio^2)` relative, `lambda`
+//!   within 1e-12, the lever within `max(1e-12, 6e-14 ratio^2)` and forces and torques within
+//!   that over `1 - mu`
+//!   (`ratio` the largest over the smallest semi-axis: the paths invert `G` differently, and
+//!   the force carries the factor `1 - mu`).
 
 use proptest::prelude::*;
 use spherojam_core::contact::solve::MAX_ITERATIONS;
@@ -334,17 +336,21 @@ proptest! {
     #[test]
     fn spheroid_path_equals_general_path((p, _) in pair_strategy()) {
         let (s, g) = (p.spheroid(), p.general());
-        prop_assert!((s.mu - g.mu).abs() <= 1e-13 * g.mu, "mu {} vs {}", s.mu, g.mu);
+        // The two paths invert G differently (Woodbury vs 3x3), so `r.G^-1 r` and the contact
+        // point differ by round-off times G's condition number, ~ (largest / smallest
+        // semi-axis)^2. Largest seen in 3e5 random pairs: 3.4e-15 ratio^2 in `mu` (needles of
+        // aspect ratio ~10 at mu = 0.2), 2.3e-14 ratio^2 in the lever.
+        let axes = [p.sa.a, p.sa.b, p.sa.c, p.sb.a, p.sb.b, p.sb.c];
+        let ratio = axes.iter().cloned().fold(0.0, f64::max) / axes.iter().cloned().fold(f64::INFINITY, f64::min);
+        let tol_mu = (1e-14 * ratio * ratio).max(1e-13);
+        prop_assert!((s.mu - g.mu).abs() <= tol_mu * g.mu, "mu {} vs {} (tolerance {tol_mu:e})", s.mu, g.mu);
         prop_assert!((s.lambda - g.lambda).abs() <= 1e-12, "lambda {} vs {}", s.lambda, g.lambda);
-        prop_assert!(rel(&s.lever_a, &g.lever_a) <= 1e-12, "lever {:?} vs {:?}", s.lever_a, g.lever_a);
+        let tol_lever = (6e-14 * ratio * ratio).max(1e-12);
+        prop_assert!(rel(&s.lever_a, &g.lever_a) <= tol_lever, "lever {:?} vs {:?} (tolerance {tol_lever:e})", s.lever_a, g.lever_a);
         if g.mu < 1.0 - 1e-3 {
-            // The two paths invert G differently (Woodbury vs 3x3), so their forces differ by
-            // round-off times G's condition number, ~ (largest / smallest semi-axis)^2, and
-            // times 1 / (1 - mu) from the factor (1 - mu) of the force: needles of aspect ratio
-            // ~7 reach 1.5e-12 at mu = 0.987.
-            let axes = [p.sa.a, p.sa.b, p.sa.c, p.sb.a, p.sb.b, p.sb.c];
-            let ratio = axes.iter().cloned().fold(0.0, f64::max) / axes.iter().cloned().fold(f64::INFINITY, f64::min);
-            let tol = (2e-14 * ratio * ratio / (1.0 - g.mu)).max(1e-12);
+            // The force carries the factor (1 - mu) besides: needles of aspect ratio ~7 reach
+            // 1.5e-12 at mu = 0.987.
+            let tol = tol_lever / (1.0 - g.mu);
             prop_assert!(rel(&s.f_a, &g.f_a) <= tol, "f_A {:?} vs {:?} (tolerance {tol:e})", s.f_a, g.f_a);
             let lever = s.lever_a.norm() * s.f_a.norm();
             prop_assert!((s.tau_a - g.tau_a).norm() <= tol * lever);
