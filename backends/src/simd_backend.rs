@@ -377,7 +377,6 @@ impl<L: Lane + Send> ForceBackend for SimdBackend<L> {
     }
 }
 
-/// Entries per rayon task of `rayon-simd` (a multiple of every lane width).
 /// The `rayon-simd` backend: blocks of [`TOTALS_BLOCK`] entries on a rayon pool, each solved
 /// by [`lane_pairs`] into a per-pair buffer and summed into its block's totals, then the
 /// ordered per-particle gather of the rayon backend (each particle's contributions in

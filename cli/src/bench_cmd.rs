@@ -87,10 +87,11 @@ pub fn run(a: &BenchArgs) -> Result<(), CliError> {
                 })
             })
             .collect::<Result<_, _>>()?;
-    if ns.iter().any(|&n| n < 64) {
-        return Err(CliError::Input(
-            "--n values must be >= 64 (smaller boxes cannot hold the list cutoff)".into(),
-        ));
+    if ns.iter().any(|&n| !(64..=crate::config::MAX_PARTICLES).contains(&n)) {
+        return Err(CliError::Input(format!(
+            "--n values must be in [64, {}] (smaller boxes cannot hold the list cutoff)",
+            crate::config::MAX_PARTICLES
+        )));
     }
     let kinds: Vec<BackendKind> = if a.backend == "all" {
         BackendKind::all().to_vec()

@@ -40,6 +40,43 @@ pub struct Checkpoint {
     pub snap: Snapshot,
 }
 
+impl Checkpoint {
+    /// Checks that the snapshot fits a system of `n` particles of `species` species (a
+    /// checkpoint with a valid checksum may still be another run's, or crafted): every index
+    /// in range, every per-particle array of length `n`. `dir` names the run in the error.
+    pub fn check_fits(&self, n: usize, species: usize, dir: &Path) -> Result<(), CliError> {
+        let s = &self.snap;
+        let st = &s.state;
+        let why = if st.pos.len() != n {
+            Some(format!("{} particles, run.toml has n = {n}", st.pos.len()))
+        } else if st.species.iter().any(|&k| k as usize >= species) {
+            Some(format!("a species index beyond the {species} species"))
+        } else if s.list.pairs.iter().any(|e| e.i as usize >= n || e.j as usize >= n || e.i == e.j)
+        {
+            Some("a listed pair with a particle index out of range".into())
+        } else if !(s.list.ref_pos.is_empty() || s.list.ref_pos.len() == n) {
+            Some(format!("{} list reference positions for {n} particles", s.list.ref_pos.len()))
+        } else if let Some((f, t)) = &s.forces {
+            let (a, b) = t.deepest_pair;
+            (f.force.len() != n
+                || f.torque.len() != n
+                || f.contacts.len() != n
+                || a as usize >= n.max(1)
+                || b as usize >= n.max(1))
+            .then(|| "force arrays that do not match the particles".into())
+        } else {
+            None
+        };
+        match why {
+            None => Ok(()),
+            Some(w) => Err(CliError::Input(format!(
+                "the checkpoint in {} does not fit its run.toml ({w}): rerun with --force",
+                dir.display()
+            ))),
+        }
+    }
+}
+
 fn fnv(data: &[u8]) -> u64 {
     let mut h = 0xcbf2_9ce4_8422_2325u64;
     for &b in data {
@@ -302,4 +339,62 @@ pub fn load(dir: &Path) -> Result<Checkpoint, CliError> {
     let data =
         std::fs::read(&path).map_err(|source| CliError::Read { path: path.clone(), source })?;
     decode(&data, &path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn checkpoint(n: usize) -> Checkpoint {
+        let v = Vec3::zeros();
+        Checkpoint {
+            config_toml: String::new(),
+            timeseries_len: 0,
+            snapshots_len: 0,
+            finished: false,
+            snap: Snapshot {
+                state: State {
+                    pos: vec![v; n],
+                    vel: vec![v; n],
+                    quat: vec![Quat::IDENTITY; n],
+                    omega: vec![v; n],
+                    species: vec![0; n],
+                },
+                list: ListState {
+                    pairs: vec![PairEntry { i: 0, j: 1, lambda: 0.5, mu: 0.9 }],
+                    ref_pos: vec![v; n],
+                    ref_strain: 0.0,
+                },
+                step: 0,
+                time: 0.0,
+                shear_rate: 0.0,
+                strain_base: 0.0,
+                step_base: 0,
+                forces: None,
+            },
+        }
+    }
+
+    /// A checkpoint whose checksum is valid but whose contents do not fit the run (another
+    /// run's file, or a crafted one) is an input error naming what does not fit, not a panic
+    /// later in the engine.
+    #[test]
+    fn checkpoints_that_do_not_fit_the_run_are_refused() {
+        let dir = Path::new("RUN");
+        assert!(checkpoint(4).check_fits(4, 2, dir).is_ok());
+        let msg = |c: &Checkpoint| c.check_fits(4, 2, dir).unwrap_err().to_string();
+        assert!(msg(&checkpoint(3)).contains("3 particles, run.toml has n = 4"));
+        let mut c = checkpoint(4);
+        c.snap.state.species[2] = 2;
+        assert!(msg(&c).contains("species index"));
+        let mut c = checkpoint(4);
+        c.snap.list.pairs[0].j = 4;
+        assert!(msg(&c).contains("listed pair"));
+        let mut c = checkpoint(4);
+        c.snap.list.ref_pos.pop();
+        assert!(msg(&c).contains("reference positions"));
+        let mut c = checkpoint(4);
+        c.snap.forces = Some((ForceOutput::default(), ForceTotals::default()));
+        assert!(msg(&c).contains("force arrays"));
+    }
 }

@@ -90,25 +90,37 @@ pub fn row(dir: &Path) -> Result<Option<String>, CliError> {
     let tp = dir.join(RUN_TOML);
     let text = std::fs::read_to_string(&tp)
         .map_err(|source| CliError::Read { path: tp.clone(), source })?;
-    let protocol = if text.starts_with("# spherojam relax run") { "relax" } else { "shear" };
+    let protocol = if text.starts_with("# spherojam relax run") {
+        "relax"
+    } else if text.starts_with("# spherojam shear run") {
+        "shear"
+    } else {
+        return Err(CliError::Input(format!(
+            "{}: not written by spherojam (no `# spherojam shear|relax run` header); remove the directory from {} or restore its run.toml",
+            tp.display(),
+            dir.parent().unwrap_or(dir).display()
+        )));
+    };
+    let name = dir.display().to_string();
+    if name.contains([',', '"', '\n', '\r']) {
+        return Err(CliError::Input(format!(
+            "run directory {name:?} has a comma, quote or line break in its name, which the CSV table cannot hold: rename it"
+        )));
+    }
     let c: RunConfig = parse_config(&text, &tp.display().to_string())?;
     let st = std::fs::read_to_string(&sp)
         .map_err(|source| CliError::Read { path: sp.clone(), source })?;
     let s: Value = serde_json::from_str(&st)
         .map_err(|e| CliError::Input(format!("{}: corrupt summary ({e})", sp.display())))?;
+    if !s.get("steady_state").is_some_and(Value::is_object) {
+        return Err(CliError::Input(format!(
+            "{}: corrupt summary (no `steady_state` table); delete it and resume the run to rewrite it",
+            sp.display()
+        )));
+    }
     let mut r = format!(
-        "{},{protocol},{},{},{},{},{},{},{},{},{},{}",
-        dir.display(),
-        c.n,
-        c.phi,
-        c.alpha,
-        c.shear_rate,
-        c.seed,
-        c.ke,
-        c.kd,
-        c.dissipation,
-        c.dynamics,
-        c.dt
+        "{name},{protocol},{},{},{},{},{},{},{},{},{},{}",
+        c.n, c.phi, c.alpha, c.shear_rate, c.seed, c.ke, c.kd, c.dissipation, c.dynamics, c.dt
     );
     let ss = &s["steady_state"];
     for q in QUANTITIES.iter() {

@@ -339,7 +339,20 @@ pub struct Resolved {
     pub out: PathBuf,
 }
 
+/// Keys that are TOML keys only (no flag).
+const TOML_ONLY: [&str; 4] = ["density", "skin", "small_axes", "big_axes"];
+
+/// The most steps one run may take (about 30 years at 1e6 steps/s; beyond it a strain, time
+/// or `dt` is surely a typo).
+pub const MAX_STEPS: f64 = 1e15;
+
+/// The most particles (pair lists index particles with 31 bits; a particle takes about 1 kB).
+pub const MAX_PARTICLES: usize = 1 << 30;
+
 fn range_err(key: &str, range: &str, value: impl std::fmt::Display) -> CliError {
+    if TOML_ONLY.contains(&key) {
+        return CliError::Input(format!("{key} must be {range}, got {value} (TOML key {key})"));
+    }
     CliError::Input(format!(
         "{key} must be {range}, got {value} (flag --{}, TOML key {key})",
         key.replace('_', "-")
@@ -365,8 +378,8 @@ impl RunConfig {
         let finite_pos = |key: &str, v: f64| {
             if v.is_finite() && v > 0.0 { Ok(()) } else { Err(range_err(key, "finite and > 0", v)) }
         };
-        if c.n < 2 {
-            return Err(range_err("n", ">= 2", c.n));
+        if !(2..=MAX_PARTICLES).contains(&c.n) {
+            return Err(range_err("n", &format!("in [2, {MAX_PARTICLES}]"), c.n));
         }
         if !(c.phi > 0.0 && c.phi < 1.0) {
             return Err(range_err("phi", "in (0, 1)", c.phi));
@@ -408,7 +421,11 @@ impl RunConfig {
             return Err(range_err("shear_rate", "finite and >= 0", c.shear_rate));
         }
         finite_pos("dt", c.dt)?;
-        let shear_steps = match (c.strain, c.steps) {
+        // Neither given (a sweep spec or a run.toml may leave both out): the default strain,
+        // as for the command line.
+        let strain =
+            if c.strain.is_none() && c.steps.is_none() { Some(DEFAULT_STRAIN) } else { c.strain };
+        let shear_steps = match (strain, c.steps) {
             (Some(_), Some(_)) => {
                 return Err(CliError::Input("give either strain or steps, not both".into()));
             }
@@ -421,10 +438,25 @@ impl RunConfig {
                         "strain > 0 needs shear_rate > 0 (or give steps instead)".into(),
                     ));
                 }
-                if s > 0.0 { (s / (c.shear_rate * c.dt)).round() as u64 } else { 0 }
+                let steps = if s > 0.0 { (s / (c.shear_rate * c.dt)).round() } else { 0.0 };
+                if steps > MAX_STEPS {
+                    return Err(range_err(
+                        "strain",
+                        &format!(
+                            "at most {MAX_STEPS:e} steps of dt at shear_rate ({steps:e} asked)"
+                        ),
+                        format!("{s:e}"),
+                    ));
+                }
+                steps as u64
             }
-            (None, Some(n)) => n,
-            (None, None) => unreachable!("resolve() sets a default strain"),
+            (None, Some(n)) => {
+                if n as f64 > MAX_STEPS {
+                    return Err(range_err("steps", &format!("at most {MAX_STEPS:e}"), n));
+                }
+                n
+            }
+            (None, None) => unreachable!("the default strain is set above"),
         };
         if protocol == Protocol::Relax && c.shear_rate == 0.0 {
             return Err(range_err(
@@ -483,6 +515,13 @@ impl RunConfig {
         if protocol == Protocol::Relax {
             finite_pos("relax_p_stop", c.relax_p_stop)?;
             finite_pos("relax_time_max", c.relax_time_max)?;
+            if c.relax_time_max / c.dt > MAX_STEPS {
+                return Err(range_err(
+                    "relax_time_max",
+                    &format!("at most {MAX_STEPS:e} steps of dt = {}", c.dt),
+                    format!("{:e}", c.relax_time_max),
+                ));
+            }
             finite_pos("fit_p_min", c.fit_p_min)?;
             finite_pos("fit_p_max", c.fit_p_max)?;
             if c.fit_p_min >= c.fit_p_max {
@@ -522,7 +561,7 @@ impl RunConfig {
         let dt_max = max_stable_dt(&table, &model, dynamics);
         if c.dt > dt_max {
             return Err(CliError::Input(format!(
-                "dt = {} is unstable for k_e = {}, k_d = {} and the masses: use dt <= {dt_max:.4}",
+                "dt = {} is unstable for k_e = {}, k_d = {} and the masses: use dt <= {dt_max:.4e}",
                 c.dt, c.ke, c.kd
             )));
         }

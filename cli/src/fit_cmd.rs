@@ -130,8 +130,11 @@ impl FitArgs {
                 }
             }
         };
-        if self.refits < 2 {
-            return Err(CliError::Input(format!("--refits must be >= 2, got {}", self.refits)));
+        if !(2..=1_000_000).contains(&self.refits) {
+            return Err(CliError::Input(format!(
+                "--refits must be in [2, 1000000], got {}",
+                self.refits
+            )));
         }
         Ok(Window {
             phi: pair("phi", self.phi_min, self.phi_max)?,
@@ -141,6 +144,10 @@ impl FitArgs {
 
     /// Rows of the table kept by `--alpha` (and a check that one aspect ratio remains).
     fn rows(&self, t: &CsvTable) -> Result<Vec<usize>, CliError> {
+        // A bad plot path is refused before anything (the JSON included) is written.
+        if let Some(p) = &self.plot {
+            crate::plot::format_of(p)?;
+        }
         let alpha = t.num("alpha")?;
         let rows: Vec<usize> = (0..alpha.len())
             .filter(|&r| self.alpha.is_none_or(|a| (alpha[r] - a).abs() < 1e-9))
@@ -154,7 +161,10 @@ impl FitArgs {
             )));
         }
         if rows.is_empty() {
-            return Err(CliError::Input("no rows left after --alpha".into()));
+            return Err(CliError::Input(match self.alpha {
+                Some(a) => format!("no rows with alpha = {a} in the table"),
+                None => "the table has no rows".into(),
+            }));
         }
         Ok(rows)
     }
@@ -244,6 +254,9 @@ pub struct CollapseArgs {
 pub fn run_collapse(a: &CollapseArgs) -> Result<(), CliError> {
     if a.quantity != "p" && a.quantity != "sigma" {
         return Err(CliError::Input(format!("--quantity must be p or sigma, got {}", a.quantity)));
+    }
+    if a.order > 12 {
+        return Err(CliError::Input(format!("--order must be in [0, 12], got {}", a.order)));
     }
     let t = CsvTable::read(&a.fit.table)?;
     let rows = a.fit.rows(&t)?;
@@ -458,6 +471,9 @@ pub struct RelaxationArgs {
 
 /// Runs `spherojam relaxation`.
 pub fn run_relaxation(a: &RelaxationArgs) -> Result<(), CliError> {
+    if let Some(p) = &a.plot_decays {
+        crate::plot::format_of(p)?;
+    }
     let t = CsvTable::read(&a.fit.table)?;
     let rows = a.fit.rows(&t)?;
     let proto = t.text("protocol")?;
@@ -589,7 +605,7 @@ pub struct PlotTableArgs {
     /// rheology (eta_p and B_p against phi), contacts (z), or orientation (O_k and S2).
     #[arg(long, default_value = "rheology")]
     pub kind: String,
-    /// Output file (.png or .svg) [TABLE-KIND.png].
+    /// Output file (.png or .svg) [the table with extension .KIND.png, e.g. t.contacts.png for t.csv].
     #[arg(short, long)]
     pub output: Option<PathBuf>,
     /// Keep only rows with this aspect ratio.

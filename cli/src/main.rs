@@ -70,11 +70,15 @@ fn main() -> ExitCode {
             ) {
                 e.exit();
             }
-            // One line: clap's first line, without its usage block.
+            // One line: clap's message up to its usage block, its lines joined (a missing
+            // argument is named on the line after the first).
             let text = e.to_string();
-            let first =
-                text.lines().next().unwrap_or("invalid arguments").trim_start_matches("error: ");
-            eprintln!("spherojam: error: {first} (see spherojam --help)");
+            let msg: Vec<&str> =
+                text.lines().take_while(|l| !l.trim().is_empty()).map(str::trim).collect();
+            let msg = msg.join(" ");
+            let msg = msg.trim_start_matches("error: ");
+            let msg = if msg.is_empty() { "invalid arguments" } else { msg };
+            eprintln!("spherojam: error: {msg} (see spherojam --help)");
             return ExitCode::from(2);
         }
     };

@@ -279,6 +279,7 @@ fn execute(
     let sn_path: PathBuf = dir.join(SNAPSHOTS);
     let (mut ts, mut sn) = match resume {
         Some(ck) => {
+            ck.check_fits(sim.state.len(), sim.sys.species.species.len(), dir)?;
             if ck.finished {
                 // Killed after the last checkpoint: only the summary may be missing.
                 if !dir.join(SUMMARY).exists() {

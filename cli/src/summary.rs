@@ -29,6 +29,16 @@ impl Table {
             .ok_or_else(|| CliError::Input(format!("{}: empty file", path.display())))?;
         let names: Vec<String> =
             header.split(',').map(|h| h.split(" [").next().unwrap_or(h).to_string()).collect();
+        // Every column the engine writes must be there (the lookups below rely on it).
+        if let Some((missing, _)) = spherojam_core::observe::Sample::COLUMNS
+            .iter()
+            .find(|(n, _)| !names.iter().any(|h| h == n))
+        {
+            return Err(CliError::Input(format!(
+                "{}: not a spherojam time series (no column `{missing}`); point to a run directory's timeseries.csv",
+                path.display()
+            )));
+        }
         let mut rows = Vec::new();
         for (k, line) in lines.enumerate() {
             let row: Vec<f64> =
@@ -59,7 +69,7 @@ impl Table {
         self.names
             .iter()
             .position(|n| n == name)
-            .unwrap_or_else(|| panic!("column {name} is written by core"))
+            .expect("Table::read checked every column the engine writes")
     }
 
     /// A column restricted to the selected rows.

@@ -87,6 +87,11 @@ pub struct Sweep {
 
 const AXES: [&str; 5] = ["alpha", "n", "phi", "shear_rate", "seed"];
 
+/// The most values of one grid axis, and of points in one sweep (split larger scans into
+/// several specs).
+const MAX_AXIS_POINTS: i64 = 100_000;
+const MAX_POINTS: usize = 100_000;
+
 fn axis_values(key: &str, v: &toml::Value, origin: &str) -> Result<Vec<f64>, CliError> {
     let bad = |why: &str| CliError::Input(format!("{origin}: grid.{key}: {why}"));
     let num = |x: &toml::Value| x.as_float().or_else(|| x.as_integer().map(|i| i as f64));
@@ -105,8 +110,8 @@ fn axis_values(key: &str, v: &toml::Value, origin: &str) -> Result<Vec<f64>, Cli
                 .get("num")
                 .and_then(|x| x.as_integer())
                 .ok_or_else(|| bad("a range needs `num` (an integer >= 1)"))?;
-            if n < 1 {
-                return Err(bad("`num` must be >= 1"));
+            if !(1..=MAX_AXIS_POINTS).contains(&n) {
+                return Err(bad(&format!("`num` must be in [1, {MAX_AXIS_POINTS}]")));
             }
             let n = n as usize;
             // Interior values rounded to 12 significant digits, ends exact: 1e-3..1e-2 in
@@ -192,12 +197,23 @@ impl Sweep {
         let phis = axis("phi", base.phi)?;
         let rates = axis("shear_rate", base.shear_rate)?;
         let seeds = axis("seed", base.seed as f64)?;
-        for (k, vals) in [("n", &ns), ("seed", &seeds)] {
-            if vals.iter().any(|x| x.fract() != 0.0 || *x < 0.0) {
+        for (k, vals, max) in
+            [("n", &ns, crate::config::MAX_PARTICLES as f64), ("seed", &seeds, 2f64.powi(53))]
+        {
+            if vals.iter().any(|x| x.fract() != 0.0 || *x < 0.0 || *x > max) {
                 return Err(CliError::Input(format!(
-                    "{origin}: grid.{k} must hold non-negative integers"
+                    "{origin}: grid.{k} must hold integers in [0, {max}]"
                 )));
             }
+        }
+        let total = [alphas.len(), ns.len(), phis.len(), rates.len(), seeds.len()]
+            .iter()
+            .try_fold(1usize, |acc, &k| acc.checked_mul(k))
+            .unwrap_or(usize::MAX);
+        if total > MAX_POINTS {
+            return Err(CliError::Input(format!(
+                "{origin}: the grid has {total} points, more than {MAX_POINTS}: split it into several specs"
+            )));
         }
         let mut points = Vec::new();
         for &alpha in &alphas {

@@ -211,6 +211,28 @@ fn bad_tables_are_one_line_errors() {
             ],
             "must not exceed",
         ),
+        (
+            vec![
+                "collapse".into(),
+                table.display().to_string(),
+                "--order".into(),
+                "18446744073709551615".into(),
+            ],
+            "--order must be in [0, 12]",
+        ),
+        (
+            vec![
+                "collapse".into(),
+                table.display().to_string(),
+                "--refits".into(),
+                "18446744073709551615".into(),
+            ],
+            "--refits must be in [2, 1000000]",
+        ),
+        (
+            vec!["collapse".into(), table.display().to_string(), "--alpha".into(), "2.5".into()],
+            "no rows with alpha = 2.5",
+        ),
     ];
     for (args, needle) in cases {
         let o = bin().args(&args).output().unwrap();
@@ -219,4 +241,15 @@ fn bad_tables_are_one_line_errors() {
         assert!(err.contains(needle), "{args:?}: {err:?} lacks {needle:?}");
         assert_eq!(err.trim_end().lines().count(), 1, "{args:?}: {err}");
     }
+    // A plot path the fit cannot write is refused before the JSON is (over)written.
+    let keep = dir.join("keep.json");
+    std::fs::write(&keep, "precious").unwrap();
+    let o = bin()
+        .args(["collapse", &table.display().to_string(), "--json"])
+        .arg(&keep)
+        .args(["--plot", "out.pdf"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(std::fs::read_to_string(&keep).unwrap(), "precious");
 }

@@ -296,6 +296,33 @@ fn existing_runs_and_corrupt_files_are_refused() {
     let o = bin().arg("shear").arg("--resume").arg(&c).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("does not match"));
+    // A checkpoint with a valid checksum whose state does not fit run.toml (one particle
+    // fewer) is refused before any output file is touched.
+    let mut ckb = checkpoint::load(&b).unwrap();
+    let st = &mut ckb.snap.state;
+    for v in [&mut st.pos, &mut st.vel, &mut st.omega] {
+        v.pop();
+    }
+    st.quat.pop();
+    st.species.pop();
+    checkpoint::save(&b, &ckb).unwrap();
+    std::fs::write(b.join("timeseries.csv"), b"kept").unwrap();
+    let o = bin().arg("shear").arg("--resume").arg(&b).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("does not fit its run.toml") && !err.contains("panicked"), "{err}");
+    assert_eq!(read(&b.join("timeseries.csv")), b"kept");
+    // A finished run whose summary is missing rewrites it from timeseries.csv, which must be
+    // a spherojam time series (a foreign CSV used to panic on a missing column).
+    let d = root.join("d");
+    assert!(bin().arg("shear").args(SMALL).arg("--out").arg(&d).status().unwrap().success());
+    std::fs::remove_file(d.join("summary.json")).unwrap();
+    std::fs::write(d.join("timeseries.csv"), b"a,b\n1,2\n").unwrap();
+    let o = bin().arg("shear").arg("--resume").arg(&d).arg("--quiet").output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("not a spherojam time series"), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
 }
 
 #[test]
@@ -346,7 +373,10 @@ fn relax_fits_a_relaxation_time() {
 
 /// (arguments, expected fragment of the one-line message).
 const BAD: &[(&[&str], &str)] = &[
-    (&["--n", "1"], "n must be >= 2"),
+    (&["--n", "1"], "n must be in [2, 1073741824]"),
+    (&["--n", "100000000000"], "n must be in [2, 1073741824]"),
+    (&["--strain", "1e300"], "strain must be at most 1e15 steps"),
+    (&["--steps", "10000000000000000"], "steps must be at most 1e15"),
     (&["--n", "abc"], "invalid value 'abc'"),
     (&["--phi", "0"], "phi must be in (0, 1)"),
     (&["--phi", "1.2"], "phi must be in (0, 1)"),
@@ -421,6 +451,27 @@ fn bad_inputs_exit_2_with_one_line_and_write_nothing() {
         String::from_utf8_lossy(&o.stderr).contains("fit_p_min (0.001) must be below fit_p_max")
     );
     assert!(!out.exists());
+    // A relaxation time that no run could reach (the step count used to wrap around).
+    let o =
+        bin().args(["relax", "--relax-time-max", "1e300"]).arg("--out").arg(&out).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("relax_time_max must be at most 1e15 steps")
+    );
+    assert!(!out.exists());
+    // TOML-only keys are named as such, not as flags that do not exist.
+    let f = root.join("skin.toml");
+    std::fs::write(&f, "skin = 0.0\n").unwrap();
+    let o = bin().arg("shear").arg("--config").arg(&f).arg("--out").arg(&out).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("skin must be in (0, 2], got 0 (TOML key skin)"), "{err}");
+    assert!(!out.exists());
+    // A missing positional argument is named.
+    let o = bin().arg("contact").output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(err.contains("<CASES>") && err.trim_end().lines().count() == 1, "{err}");
 }
 
 /// `--backend auto` times the compiled backends on the run's own state, says which it chose

@@ -152,8 +152,15 @@ fn bad_specs_are_refused_before_anything_runs() {
         ),
         (SPEC.replace("[0.58, 0.62]", "[0.58, 1.2]"), "phi must be in (0, 1)"),
         (SPEC.replace("steps = 400", "stepz = 400"), "unknown field `stepz`"),
-        (SPEC.replace("num = 3", "num = 0"), "`num` must be >= 1"),
-        (SPEC.replace("n = [64]", "n = [64.5]"), "grid.n must hold non-negative integers"),
+        (SPEC.replace("num = 3", "num = 0"), "`num` must be in [1, 100000]"),
+        (SPEC.replace("num = 3", "num = 1000000000000"), "`num` must be in [1, 100000]"),
+        (
+            SPEC.replace("num = 3", "num = 20000")
+                .replace("[0.58, 0.62]", "{ start = 0.5, stop = 0.6, num = 10 }"),
+            "the grid has 200000 points, more than 100000",
+        ),
+        (SPEC.replace("n = [64]", "n = [64.5]"), "grid.n must hold integers in [0, 1073741824]"),
+        (SPEC.replace("n = [64]", "n = [1e12]"), "grid.n must hold integers in [0, 1073741824]"),
     ];
     for (text, needle) in cases {
         let spec = write_spec(&root, &text);
@@ -163,5 +170,45 @@ fn bad_specs_are_refused_before_anything_runs() {
         assert!(err.contains(needle), "{err:?} lacks {needle:?}");
         assert_eq!(err.trim_end().lines().count(), 1, "{err}");
         assert!(!root.join("s.sweep").exists(), "{needle}: wrote the sweep directory");
+    }
+}
+
+/// A spec that gives neither `strain` nor `steps` runs to the default strain, as the command
+/// line does (it used to hit an `unreachable!`).
+#[test]
+fn spec_without_strain_or_steps_uses_the_default_strain() {
+    let root = scratch("nostrain");
+    let spec = write_spec(&root, "[grid]\nn = [32]\nphi = [0.5]\n[run]\nshear_rate = 1e-2\n");
+    let o = bin().arg("sweep").arg(&spec).arg("--status").output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(0), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    let manifest = std::fs::read_to_string(root.join("s.sweep/manifest.csv")).unwrap();
+    assert!(manifest.contains(",pending,"), "{manifest}");
+}
+
+/// `collect` refuses run directories it cannot tabulate faithfully: a run.toml that spherojam
+/// did not write (an empty one used to give a row of default parameters), a summary without
+/// its steady-state table, and a directory name the CSV cannot hold unquoted.
+#[test]
+fn collect_refuses_foreign_or_unrepresentable_run_directories() {
+    let cases: [(&str, &str, &str, &str); 3] = [
+        ("plain", "", r#"{"steady_state": {}}"#, "not written by spherojam"),
+        ("summary", "# spherojam shear run\n", "[]", "corrupt summary (no `steady_state` table)"),
+        ("a,b", "# spherojam shear run\n", r#"{"steady_state": {}}"#, "has a comma"),
+    ];
+    for (k, (name, toml, summary, needle)) in cases.iter().enumerate() {
+        let root = scratch(&format!("collect{k}"));
+        let run = root.join(name);
+        std::fs::create_dir_all(&run).unwrap();
+        std::fs::write(run.join("run.toml"), toml).unwrap();
+        std::fs::write(run.join("summary.json"), summary).unwrap();
+        let table = root.join("t.csv");
+        let o = bin().arg("collect").arg(&root).arg("-o").arg(&table).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{name}: {err}");
+        assert!(err.contains(needle), "{name}: {err:?} lacks {needle:?}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+        assert!(!table.exists(), "{name}: wrote the table");
     }
 }
