@@ -103,6 +103,15 @@ fn evaluate(case: &Value, index: usize) -> Result<(String, Value), CliError> {
     }
     let c = contact(&a.r, a.q, &a.shape, &b.r, b.q, &b.shape, k_e, ContactOptions::default())
         .expect("a solve without rejection always returns a contact");
+    let finite = [c.mu, c.lambda, c.energy].iter().all(|x| x.is_finite())
+        && [c.contact_point(&a.r), c.f_a, c.tau_a, c.f_b, c.tau_b]
+            .iter()
+            .all(|v| v.iter().all(|x| x.is_finite()));
+    if !finite {
+        return Err(CliError::Input(format!(
+            "case {id}: the contact overflows f64 (lengths or separation too extreme); keep sizes and distances within about 1e-100..1e100 of each other"
+        )));
+    }
     let computed = json!({
         "mu": c.mu,
         "lambda": c.lambda,

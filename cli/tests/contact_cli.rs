@@ -81,6 +81,11 @@ fn bad_input_is_a_one_line_error_with_exit_code_2() {
         &GOOD.replace("[0.9, 0, 0]", "[0, 0, 0]"),
         "centres of A and B coincide",
     );
+    expect_error(
+        "overflow",
+        &GOOD.replace("\"R\": 0.5", "\"R\": 1e300").replace("[0.9, 0, 0]", "[1e300, 0, 0]"),
+        "case c1: the contact overflows f64",
+    );
     let dir = scratch("missing");
     let o = bin().arg("contact").arg(dir.join("nope.json")).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
