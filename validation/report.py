@@ -255,6 +255,16 @@ with open(os.path.join(out, "commands.tsv")) as f:
         else:
             cmds.append((name, float(secs), cmd, commit if worked else ""))
 total = sum(c[1] for c in cmds)
+# Every invocation of run.sh runs the exact checks first: their rows count the invocations.
+with open(os.path.join(out, "commands.tsv")) as f:
+    rows_tsv = [l.rstrip("\n").split("\t") for l in f if l.strip()]
+invocations = sum(1 for r in rows_tsv if r[0] == "exact")
+commits = sorted({r[3] for r in rows_tsv if len(r) > 3 and r[3]})
+if invocations == 1:
+    how = f"in one invocation of run.sh from an empty `validation/out/{mode}/`"
+else:
+    how = f"over {invocations} invocations of run.sh (each resumed the sweeps)"
+how += f", binary built from commit {', '.join(commits) or 'unknown'}"
 
 
 def machine():
@@ -268,7 +278,7 @@ failed = [r for r in rows if not r[4]]
 lines = [
     f"# spherojam validation report ({mode})",
     "",
-    f"Run with `validation/run.sh{' --quick' if quick else ''}`; {len(rows)} checks, {len(failed)} failed; total wall time {total:.0f} s on {machine()}.",
+    f"Run with `validation/run.sh{' --quick' if quick else ''}`; {len(rows)} checks, {len(failed)} failed; total wall time {total:.0f} s ({total / 60:.0f} min) on {machine()}, {how}.",
     "Parameters of every run are in the sweep specs and run directories under "
     f"`validation/out/{mode}/` (each run's `run.toml`).",
     "",
