@@ -2,7 +2,8 @@
 //! pairs typical of a dense packing (mu in 0.9..1, random orientations), alpha = 1.3 and 0.8.
 //! One id per (path, alpha); throughput in pairs. `spheroid-simd` (`f64x4`) and
 //! `spheroid-simd-x8` (`f64x8`) run the lane instantiation of the same spheroid kernel on the
-//! same pairs, `LANES` at a time, gather from the pair array included.
+//! same pairs, `LANES` at a time, gather from the pair array included; `spheroid-solve` is the
+//! scalar `lambda` solve alone (no contact point, forces or torques).
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use spherojam_benches::{BenchPair, dense_pairs};
@@ -51,6 +52,19 @@ fn kernel(c: &mut Criterion) {
                     e += contact_spheroids(&p.r, &p.sa, &p.sb, 1.0, opts).map_or(0.0, |c| c.energy);
                 }
                 black_box(e)
+            })
+        });
+        // The lambda solve alone (the seed's C code: 231 ns per solve plus 54 ns for the forces).
+        group.bench_function(format!("spheroid-solve/alpha={alpha}"), |b| {
+            b.iter(|| {
+                let mut l = 0.0;
+                for p in &pairs {
+                    let (r, sa, sb) = (Vec3L::from_vec3(&p.r), p.sa.lanes(), p.sb.lanes());
+                    if let Some(s) = kernel::solve_spheroids::<f64>(&r, &sa, &sb, f64::NAN, true) {
+                        l += s.lambda;
+                    }
+                }
+                black_box(l)
             })
         });
         group.bench_function(format!("spheroid-simd/alpha={alpha}"), |b| {
