@@ -27,7 +27,7 @@ pub fn species_name(s: u16) -> String {
 
 /// One frame of `state`.
 pub fn frame(sys: &System, state: &State, time: f64, step: u64) -> String {
-    let l = sys.boxx.lengths;
+    let l = sys.boxx.lengths();
     let mut out = String::with_capacity(200 * state.len() + 400);
     let _ = writeln!(out, "{}", state.len());
     let _ = writeln!(

@@ -41,8 +41,11 @@ pub enum BoxError {
 /// A sheared periodic box.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LeesEdwards {
-    /// Box lengths `(L_x, L_y, L_z)`.
-    pub lengths: Vec3,
+    /// Box lengths `(L_x, L_y, L_z)` (fixed at construction).
+    lengths: Vec3,
+    /// `1 / L` per axis: the minimum image multiplies instead of dividing (three divisions per
+    /// listed pair; about 2 % of a step).
+    inv_lengths: Vec3,
     /// Shear rate `gamma_dot` (may be 0), in inverse time units.
     pub shear_rate: Real,
     strain: Real,
@@ -61,7 +64,14 @@ impl LeesEdwards {
         if !shear_rate.is_finite() {
             return Err(BoxError::BadShearRate(shear_rate));
         }
-        Ok(LeesEdwards { lengths, shear_rate, strain: 0.0, offset: 0.0 })
+        let inv_lengths = Vec3::new(1.0 / lengths.x, 1.0 / lengths.y, 1.0 / lengths.z);
+        Ok(LeesEdwards { lengths, inv_lengths, shear_rate, strain: 0.0, offset: 0.0 })
+    }
+
+    /// Box lengths `(L_x, L_y, L_z)`.
+    #[inline]
+    pub fn lengths(&self) -> Vec3 {
+        self.lengths
     }
 
     /// Checks that pairs within `cutoff` of each other have a unique minimum image:
@@ -113,13 +123,16 @@ impl LeesEdwards {
     /// of `j` moves with velocity `v_j + k gamma_dot L_y e_x`.
     #[inline]
     pub fn minimum_image(&self, d: &Vec3) -> (Vec3, i32) {
-        let l = &self.lengths;
+        let (l, inv) = (&self.lengths, &self.inv_lengths);
         let mut d = *d;
-        let k = -round_nearest(d.y / l.y);
+        // `d / L` rounded to the nearest integer: multiplying by `1/L` can differ from the
+        // quotient only within an ulp of a half-integer, where both images are half a box
+        // away, far beyond any cutoff (`check_cutoff`).
+        let k = -round_nearest(d.y * inv.y);
         d.y += k * l.y;
         d.x += k * self.offset;
-        d.x -= l.x * round_nearest(d.x / l.x);
-        d.z -= l.z * round_nearest(d.z / l.z);
+        d.x -= l.x * round_nearest(d.x * inv.x);
+        d.z -= l.z * round_nearest(d.z * inv.z);
         (d, k as i32)
     }
 

@@ -147,7 +147,7 @@ impl NeighborList {
                 d2 = d;
             }
         }
-        let delta = (boxx.strain() - self.ref_strain).abs() * boxx.lengths.y;
+        let delta = (boxx.strain() - self.ref_strain).abs() * boxx.lengths().y;
         crate::math::sqrt(d1) + crate::math::sqrt(d2) + 3.0 * delta >= self.skin
     }
 
@@ -180,7 +180,7 @@ impl NeighborList {
     /// builds); [`NeighborList::finish`] installs them.
     pub fn grid(&mut self, state: &State, table: &SpeciesTable, boxx: &LeesEdwards) -> CellGrid {
         let n = state.len();
-        let l = boxx.lengths;
+        let l = boxx.lengths();
         let rc_max = self.max_cutoff(table);
         let bounds: Vec<Real> = table.species.iter().map(|s| s.shape.bounding_radius()).collect();
         // Cells at least rc_max wide; fewer than 3 along an axis means one cell along it.

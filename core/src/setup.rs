@@ -153,7 +153,7 @@ pub const ORDER_SLAB: Real = 2.0;
 pub fn random_state(species: Vec<u16>, boxx: &LeesEdwards, seed: u64) -> State {
     let mut rng = Xoshiro256pp::new(seed);
     let n = species.len();
-    let l = boxx.lengths;
+    let l = boxx.lengths();
     let mut drawn = Vec::with_capacity(n);
     for &s in &species {
         let p =
@@ -197,7 +197,7 @@ mod tests {
         assert!((vol / boxx.volume() - 0.65).abs() < 1e-14);
         assert!((table.species[0].mass - 1.0).abs() < 1e-14);
         assert!((table.species[1].mass - 1.4f64.powi(3)).abs() < 1e-13);
-        assert!((boxx.lengths.x - boxx.lengths.z).abs() < 1e-14);
+        assert!((boxx.lengths().x - boxx.lengths().z).abs() < 1e-14);
     }
 
     #[test]

@@ -460,7 +460,7 @@ impl Simulation {
     fn heun_step(&mut self) {
         let n = self.state.len();
         let dt = self.dt;
-        let lift = self.sys.boxx.shear_rate * self.sys.boxx.lengths.y;
+        let lift = self.sys.boxx.shear_rate * self.sys.boxx.lengths().y;
         self.overdamped_velocities_of_current();
         // Predictor at t + dt.
         self.wraps.clear();

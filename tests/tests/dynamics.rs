@@ -770,7 +770,7 @@ fn dense_run(diss: Dissipation, dynamics: Dynamics, alpha: f64, dt: f64) -> Dens
     samples.push(sim.sample());
     let window: Vec<f64> =
         samples.iter().filter(|s| s.strain >= 0.1 - 1e-9).map(|s| s.p()).collect();
-    let l = sim.sys.boxx.lengths;
+    let l = sim.sys.boxx.lengths();
     let in_box = sim
         .state
         .pos

@@ -270,7 +270,7 @@ fn compare_contacts(
 /// Cells per axis of the list's grid (at least 3 on every axis, or the grid is not used).
 fn cells(sys: &System, list: &NeighborList) -> [usize; 3] {
     let rc = list.max_cutoff(&sys.species);
-    let l = sys.boxx.lengths;
+    let l = sys.boxx.lengths();
     let cells: [usize; 3] = core::array::from_fn(|k| (l[k] / rc).floor() as usize);
     assert!(
         cells.iter().all(|&m| m >= 3),
@@ -397,7 +397,7 @@ fn all_pairs_reference(sys: &System, state: &State) -> Reference {
     let mut totals = ForceTotals::default();
     let (mut force_scale, mut torque_scale) = (vec![0.0; n], vec![0.0; n]);
     let (mut virial_el_scale, mut virial_dis_scale, mut crossing_y) = (0.0, 0.0, 0);
-    let lift = sys.boxx.shear_rate * sys.boxx.lengths.y;
+    let lift = sys.boxx.shear_rate * sys.boxx.lengths().y;
     for i in 0..n {
         for j in i + 1..n {
             let (r, k, c) = pair_contact(sys, state, i, j);
@@ -579,7 +579,7 @@ fn energy_in(sys: &System, state: &State, boxx: LeesEdwards, map: impl Fn(Vec3) 
 
 /// The box with lengths scaled by `s` per axis, the image offset scaled with `L_x`.
 fn scaled_box(boxx: &LeesEdwards, s: Vec3) -> LeesEdwards {
-    let mut b = LeesEdwards::new(boxx.lengths.component_mul(&s), boxx.shear_rate).expect("box");
+    let mut b = LeesEdwards::new(boxx.lengths().component_mul(&s), boxx.shear_rate).expect("box");
     // offset = strain L_y (mod L_x): it must scale like x.
     b.set_strain(boxx.strain() * s.x / s.y);
     b
