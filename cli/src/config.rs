@@ -146,8 +146,14 @@ pub struct RunArgs {
     /// TOML file with any of the parameters below (keys with underscores).
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Continue the run in DIR from its last checkpoint.
-    #[arg(long, value_name = "DIR")]
+    /// Continue the run in DIR from its last checkpoint, with the configuration of
+    /// DIR/run.toml (only --quiet may be given besides).
+    #[arg(long, value_name = "DIR", conflicts_with_all = [
+        "config", "force", "n", "phi", "alpha", "size_ratio", "big_fraction", "ke", "kd",
+        "dissipation", "dynamics", "shear_rate", "strain", "steps", "dt", "transient",
+        "sample_every", "snapshot_every", "checkpoint_every", "seed", "backend", "threads", "out",
+        "relax_p_stop", "relax_time_max", "fit_p_min", "fit_p_max",
+    ])]
     pub resume: Option<PathBuf>,
     /// Replace an existing run directory.
     #[arg(long)]

@@ -406,6 +406,7 @@ const BAD: &[(&[&str], &str)] = &[
     (&["--bogus"], "unexpected argument"),
     (&["--config", "/nonexistent/run.toml"], "cannot read /nonexistent/run.toml"),
     (&["--resume", "/nonexistent/run"], "cannot read /nonexistent/run/run.toml"),
+    (&["--resume", "/nonexistent/run", "--strain", "5"], "cannot be used with"),
 ];
 
 #[test]
@@ -414,7 +415,13 @@ fn bad_inputs_exit_2_with_one_line_and_write_nothing() {
     let root = scratch("bad");
     for (k, (args, needle)) in BAD.iter().enumerate() {
         let out = root.join(format!("out{k}"));
-        let o = bin().arg("shear").args(*args).arg("--out").arg(&out).output().unwrap();
+        let mut cmd = bin();
+        cmd.arg("shear").args(*args);
+        if !args.contains(&"--resume") {
+            // (--resume takes its output directory, like everything else, from run.toml.)
+            cmd.arg("--out").arg(&out);
+        }
+        let o = cmd.output().unwrap();
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{args:?}: exit code, stderr {err}");
         assert!(err.contains(needle), "{args:?}: {err:?} lacks {needle:?}");
