@@ -105,6 +105,13 @@ fn axis_values(key: &str, v: &toml::Value, origin: &str) -> Result<Vec<f64>, Cli
             Ok(vals)
         }
         toml::Value::Table(t) => {
+            const KEYS: [&str; 5] = ["start", "stop", "num", "log_start", "log_stop"];
+            if let Some(k) = t.keys().find(|k| !KEYS.contains(&k.as_str())) {
+                return Err(bad(&format!(
+                    "unknown range key `{k}` (allowed: {})",
+                    KEYS.join(", ")
+                )));
+            }
             let get = |k: &str| t.get(k).and_then(num);
             let n = t
                 .get("num")

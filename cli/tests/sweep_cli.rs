@@ -153,6 +153,7 @@ fn bad_specs_are_refused_before_anything_runs() {
         (SPEC.replace("[0.58, 0.62]", "[0.58, 1.2]"), "phi must be in (0, 1)"),
         (SPEC.replace("steps = 400", "stepz = 400"), "unknown field `stepz`"),
         (SPEC.replace("num = 3", "num = 0"), "`num` must be in [1, 100000]"),
+        (SPEC.replace("num = 3", "num = 3, step = 2"), "unknown range key `step`"),
         (SPEC.replace("num = 3", "num = 1000000000000"), "`num` must be in [1, 100000]"),
         (
             SPEC.replace("num = 3", "num = 20000")
