@@ -21,8 +21,9 @@ use spherojam_core::state::State;
 pub const PARALLEL_MIN_PAIRS: usize = 4096;
 
 /// Below this many particles the integrator's loops and the list builds run on the calling
-/// thread.
-pub const PARALLEL_MIN_PARTICLES: usize = 2048;
+/// thread (512 instead of 2048: at N = 1024 on 2 threads, native, rayon 1.17e6 -> 1.20e6 and
+/// rayon-simd 1.50e6 -> 1.62e6 particle-steps/s, one run each).
+pub const PARALLEL_MIN_PARTICLES: usize = 512;
 
 /// What the per-particle gather needs of an overlapping pair (the totals are summed in the
 /// pair pass), 72 bytes instead of the 160 of a [`PairForce`].
