@@ -156,10 +156,15 @@ for phi, t, e in taus:
     add("6 relaxation", f"tau at phi = {phi}", "finite, error < tau/2", f"{t:.4g} ± {e:.2g}", math.isfinite(t) and t > 0 and e < t / 2)
 
 
-def decay(run_dir, p_min=1e-8, p_max=1e-4):
+def decay(run_dir):
     """The decay of one relaxation run, read from its time series (independently of the
-    engine's summary): decades of p in the fit window of ERRATA (1e-8 < p < 1e-4), the rms
-    of ln p about its least-squares line there, and that line's R^2."""
+    engine's summary): decades of p in the run's fit window (`fit_p_min < p < fit_p_max` of
+    its run.toml, ERRATA's 1e-8 and 1e-4 by default), the rms of ln p about its least-squares
+    line there, and that line's R^2."""
+    import tomllib
+    with open(os.path.join(run_dir, "run.toml"), "rb") as f:
+        cfg = tomllib.load(f)
+    p_min, p_max = cfg.get("fit_p_min", 1e-8), cfg.get("fit_p_max", 1e-4)
     t, lp = [], []
     with open(os.path.join(run_dir, "timeseries.csv")) as f:
         rd = csv.reader(f)

@@ -94,15 +94,19 @@ phi = [0.76, 0.78]
 n = [64]
 shear_rate = [1e-4, 3e-4, 1e-3]" "strain = 5.0"
   # The protocol of the seed's section 2.3 at N = 1024: pre-shear at 2e-5 to strain 2, then
-  # relax until p < 1e-9 (or t = 6e4: tau reaches ~5e3 at 0.675, and "several decades" of
-  # the decay need ~10 tau). Each point is 2e6 steps of pre-shear, about half an hour of one
-  # core; the densities span the fit window phi >= 0.62 (below it the decay is gas-like) up
-  # to 0.675, longest first (0.675 relaxes ~15 minutes more), so that two jobs stay busy.
+  # relax until p < 1e-9 (or t = 1e5: tau at 0.675 was 5.4e3 in one realisation and 8.9e3 in
+  # the next, where t = 6e4 left only 1.9 decades in the window). Each point is 2e6 steps of
+  # pre-shear, about 20 minutes of one core; the densities span phi >= 0.62 (below it the
+  # decay is gas-like) up to 0.675, longest first (0.675 relaxes ~20 minutes more), so that
+  # two jobs stay busy. Fit window 1e-7 < p < 1e-4 (ERRATA's default floor is 1e-8): at 0.62
+  # rearrangements kick p back up to ~1.5e-8 once it reaches 1e-8, which made one realisation's
+  # fit there R^2 0.74 (tau 244) against 0.9998 (tau 104) with the floor at 1e-7.
   spec relax relax "alpha = [1.2]
 phi = [0.675, 0.62, 0.635, 0.65, 0.66]
 n = [1024]
 shear_rate = [2e-5]" "strain = 2.0
-relax_time_max = 60000.0"
+relax_time_max = 100000.0
+fit_p_min = 1e-7"
   BACKEND_ARGS=(--n 1024 --phi 0.65 --alpha 1.3 --shear-rate 1e-3 --strain 1.0 --sample-every 20)
   ORDER=4
 fi
