@@ -337,10 +337,11 @@ if not quick:
                      f"chi2/dof {c13['stats']['chi2_per_dof']:.2f}. The seed gives no number for phi_J(1.3) (it reads phi_J >~ 0.65 for "
                      "alpha > 1 off its figure 2.5a, and 0.705 for alpha = 1.2 from relaxation), so our value is higher than what its "
                      "figures suggest. This is a window effect, not an engine one: the same protocol reproduces the sphere values, but for "
-                     "alpha = 1.3 one decade of shear rates does not pin phi_J: refitting this table (by hand, 2026-12-13) with "
-                     "polynomial orders 3 to 5 gives phi_J 0.738 to 0.767 and beta 5.3 to 7.0, and without the densities below 0.60 "
-                     "0.727 and 4.6, while for spheres the same refits stay within 0.637 to 0.645 (beta 2.4 to 2.9). Rates down to "
-                     "1e-5 (ten times longer runs) would be needed to close the gap.")
+                     "alpha = 1.3 one decade of shear rates does not pin phi_J: the table of an earlier run of this suite, refitted by hand "
+                     "(2026-12-13) with polynomial orders 3 to 5, gave phi_J 0.738 to 0.767 and beta 5.3 to 7.0 (0.727 and 4.6 without "
+                     "the densities below 0.60), while for spheres the same refits stayed within 0.637 to 0.645 (beta 2.4 to 2.9); "
+                     "two fresh runs of the suite gave 0.740 +- 0.015 and 0.718 +- 0.010. Rates down to 1e-5 (ten times longer runs) "
+                     "would be needed to close the gap.")
     if rx and rl:
         pj, b, st = rx["phi_J"], rx["beta"], rx["stats"]
         scale = math.sqrt(max(st["chi2_per_dof"], 1.0))
