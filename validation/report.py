@@ -340,7 +340,7 @@ if not quick:
                      "alpha = 1.3 one decade of shear rates does not pin phi_J: the table of an earlier run of this suite, refitted by hand "
                      "(2026-12-13) with polynomial orders 3 to 5, gave phi_J 0.738 to 0.767 and beta 5.3 to 7.0 (0.727 and 4.6 without "
                      "the densities below 0.60), while for spheres the same refits stayed within 0.637 to 0.645 (beta 2.4 to 2.9); "
-                     "two fresh runs of the suite gave 0.740 +- 0.015 and 0.718 +- 0.010. Rates down to 1e-5 (ten times longer runs) "
+                     "two runs of the suite gave 0.740 +- 0.015 and 0.718 +- 0.010. Rates down to 1e-5 (ten times longer runs) "
                      "would be needed to close the gap.")
     if rx and rl:
         pj, b, st = rx["phi_J"], rx["beta"], rx["stats"]
