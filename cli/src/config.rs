@@ -427,15 +427,14 @@ impl RunConfig {
             return Err(range_err("shear_rate", "finite and >= 0", c.shear_rate));
         }
         finite_pos("dt", c.dt)?;
-        // Neither given (a sweep spec or a run.toml may leave both out): the default strain,
-        // as for the command line.
-        let strain =
-            if c.strain.is_none() && c.steps.is_none() { Some(DEFAULT_STRAIN) } else { c.strain };
-        let shear_steps = match (strain, c.steps) {
+        let shear_steps = match (c.strain, c.steps) {
             (Some(_), Some(_)) => {
                 return Err(CliError::Input("give either strain or steps, not both".into()));
             }
-            (Some(s), None) => {
+            (strain, None) => {
+                // Neither given (a sweep spec or a run.toml may leave both out): the default
+                // strain, as on the command line.
+                let s = strain.unwrap_or(DEFAULT_STRAIN);
                 if !(s.is_finite() && s >= 0.0) {
                     return Err(range_err("strain", "finite and >= 0", s));
                 }
@@ -462,7 +461,6 @@ impl RunConfig {
                 }
                 n
             }
-            (None, None) => unreachable!("the default strain is set above"),
         };
         if protocol == Protocol::Relax && c.shear_rate == 0.0 {
             return Err(range_err(
