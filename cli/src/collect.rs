@@ -3,7 +3,7 @@
 
 use crate::config::{RunConfig, parse_config};
 use crate::error::CliError;
-use crate::run::{RUN_TOML, SUMMARY};
+use crate::run::{RUN_TOML, SUMMARY, header_protocol};
 use serde_json::Value;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -90,17 +90,15 @@ pub fn row(dir: &Path) -> Result<Option<String>, CliError> {
     let tp = dir.join(RUN_TOML);
     let text = std::fs::read_to_string(&tp)
         .map_err(|source| CliError::Read { path: tp.clone(), source })?;
-    let protocol = if text.starts_with("# spherojam relax run") {
-        "relax"
-    } else if text.starts_with("# spherojam shear run") {
-        "shear"
-    } else {
-        return Err(CliError::Input(format!(
-            "{}: not written by spherojam (no `# spherojam shear|relax run` header); remove the directory from {} or restore its run.toml",
-            tp.display(),
-            dir.parent().unwrap_or(dir).display()
-        )));
-    };
+    let protocol = header_protocol(&text)
+        .ok_or_else(|| {
+            CliError::Input(format!(
+                "{}: not written by spherojam (no `# spherojam shear|relax run` header); remove the directory from {} or restore its run.toml",
+                tp.display(),
+                dir.parent().unwrap_or(dir).display()
+            ))
+        })?
+        .name();
     let name = dir.display().to_string();
     if name.contains([',', '"', '\n', '\r']) {
         return Err(CliError::Input(format!(

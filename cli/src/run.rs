@@ -71,6 +71,14 @@ fn utc_now() -> String {
     format!("{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z", rem / 3600, rem / 60 % 60, rem % 60)
 }
 
+/// The protocol named by the first line of a run.toml that spherojam wrote
+/// (`# spherojam shear run: ...`, see [`run_toml`]); `None` for any other file.
+pub fn header_protocol(text: &str) -> Option<Protocol> {
+    [Protocol::Shear, Protocol::Relax]
+        .into_iter()
+        .find(|p| text.starts_with(&format!("# spherojam {} run", p.name())))
+}
+
 fn run_toml(res: &Resolved, backend: &str) -> String {
     let body = toml::to_string(&res.config).expect("config serialises");
     format!(
@@ -167,7 +175,7 @@ pub fn run(protocol: Protocol, args: &RunArgs) -> Result<(), CliError> {
             let text = std::fs::read_to_string(&path)
                 .map_err(|source| CliError::Read { path: path.clone(), source })?;
             let other = if protocol == Protocol::Shear { Protocol::Relax } else { Protocol::Shear };
-            if text.starts_with(&format!("# spherojam {} run", other.name())) {
+            if header_protocol(&text) == Some(other) {
                 return Err(CliError::Input(format!(
                     "{} is a {} run: resume it with `spherojam {} --resume {}`",
                     dir.display(),
