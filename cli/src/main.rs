@@ -18,7 +18,7 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Evaluate the contact kernel on a case file (format of shared/ref/README.md) and write
+    /// Evaluate the contact kernel on a case file (format of tests/data/README.md) and write
     /// `{"suite", "cases": [{"id", "computed": {...}}]}` for the reference checker.
     Contact(contact_cmd::ContactArgs),
     /// Steady shear. With no arguments: N = 1024, alpha = 1.3, phi = 0.65, CD,

@@ -1,5 +1,5 @@
-//! Shared helpers of the cross-crate test suites: the reference contact cases of
-//! `../shared/ref/`, a few geometry generators and the default serial simulation.
+//! Helpers of the cross-crate test suites: the reference contact cases of `tests/data/`, a few
+//! geometry generators and the default serial simulation.
 
 use serde_json::Value;
 use spherojam_core::force::{SerialBackend, System};
@@ -23,12 +23,9 @@ pub fn serial_simulation(sys: System, state: State) -> Result<Simulation, SimErr
     )
 }
 
-/// The `shared/` directory beside the repository (override with `SPHEROJAM_SHARED`).
-pub fn shared_dir() -> PathBuf {
-    match std::env::var_os("SPHEROJAM_SHARED") {
-        Some(p) => PathBuf::from(p),
-        None => PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared"),
-    }
+/// The reference data of the test suites, `tests/data/` of this repository.
+pub fn data_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data")
 }
 
 /// One body of a reference case.
@@ -101,11 +98,11 @@ fn body(v: &Value) -> RefBody {
     }
 }
 
-/// Loads `shared/ref/public_cases.json`.
+/// Loads `tests/data/public_cases.json`.
 pub fn public_cases() -> Vec<RefCase> {
-    let path = shared_dir().join("ref/public_cases.json");
+    let path = data_dir().join("public_cases.json");
     let text = std::fs::read_to_string(&path)
-        .unwrap_or_else(|e| panic!("cannot read {}: {e} (set SPHEROJAM_SHARED)", path.display()));
+        .unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()));
     let doc: Value = serde_json::from_str(&text).unwrap();
     doc["cases"]
         .as_array()

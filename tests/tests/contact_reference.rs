@@ -1,5 +1,5 @@
-//! Contract: the contact kernel reproduces every case of `shared/ref/public_cases.json`
-//! within the tolerances of `shared/ref/check_cases.py` (mu 1e-9 relative, lambda 1e-8
+//! Contract: the contact kernel reproduces every case of `tests/data/public_cases.json`
+//! within the tolerances of `tests/data/check_cases.py` (mu 1e-9 relative, lambda 1e-8
 //! absolute, r_C 1e-8 relative to the lever, V/f/tau 1e-7 relative), on both the spheroid
 //! fast path and the general path.
 
