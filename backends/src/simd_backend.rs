@@ -247,9 +247,13 @@ fn solve_block<L: Lane>(
         let a = SpheroidL { axis: ld3(UA), a2: ld(A2A), b2: ld(B2A) };
         let bb = SpheroidL { axis: ld3(UB), a2: ld(A2B), b2: ld(B2B) };
         let out = &mut b.output;
-        let Some(c) = kernel::contact_spheroids(&r, &a, &bb, k_e, ld(GUESS), true) else {
-            one.write(&mut out[REJECTED][base..]);
-            continue;
+        let c = match kernel::contact_spheroids(&r, &a, &bb, k_e, ld(GUESS), true) {
+            Ok(c) => c,
+            Err(keep) => {
+                keep.write(&mut out[LAMBDA][base..]);
+                one.write(&mut out[REJECTED][base..]);
+                continue;
+            }
         };
         c.mu.write(&mut out[MU][base..]);
         c.lambda.write(&mut out[LAMBDA][base..]);
@@ -280,12 +284,12 @@ fn solve_block<L: Lane>(
         |c: &[[Real; SLOTS]], q: usize, p: usize| Vec3L::new(c[q][p], c[q + 1][p], c[q + 2][p]);
     for (p, &idx) in b.idx[..n].iter().enumerate() {
         let e = &mut pairs[idx];
+        e.lambda = out[LAMBDA][p];
         if out[REJECTED][p] != 0.0 {
             e.mu = Real::INFINITY;
             continue;
         }
         let mu = out[MU][p];
-        e.lambda = out[LAMBDA][p];
         e.mu = mu;
         // As `pair_force`: `mu >= 1` is no contact (a NaN `mu` is scattered).
         if mu >= 1.0 {

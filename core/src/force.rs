@@ -6,10 +6,10 @@
 //! `r_ij = r_i - r_j` and force `f_ij` on `i` from `j`, the pressure-tensor sums are
 //! `V P_ab = sum_{i<j} r_ij,a f_ij,b`, so `p = tr(P)/3 > 0` under compression.
 
-use crate::contact::kernel::{MotionL, pair_terms, virial};
+use crate::contact::kernel::{self, MotionL, pair_terms, virial};
 use crate::contact::lane::Vec3L;
 use crate::contact::{
-    Contact, ContactOptions, EllipsoidFrame, SpheroidFrame, contact_ellipsoids, contact_spheroids,
+    Contact, ContactOptions, EllipsoidFrame, SpheroidFrame, contact_ellipsoids,
 };
 use crate::lees_edwards::LeesEdwards;
 use crate::math::{Mat3, Real, Vec3};
@@ -236,15 +236,10 @@ pub struct PairForce {
 pub trait Frames {
     /// Fills the frames for `state`.
     fn prepare(&mut self, table: &SpeciesTable, state: &State);
-    /// Contact of `i` and `j` with separation `r = r_j - r_i`.
-    fn contact(
-        &self,
-        i: usize,
-        j: usize,
-        r: &Vec3,
-        k_e: Real,
-        opts: ContactOptions,
-    ) -> Option<Contact>;
+    /// Contact of `i` and `j` with separation `r = r_j - r_i`, warm-started from `guess` (NaN:
+    /// cold start), rejecting separated pairs: `Err` with the `lambda` the pair keeps.
+    fn contact(&self, i: usize, j: usize, r: &Vec3, k_e: Real, guess: Real)
+    -> Result<Contact, Real>;
 }
 
 /// Spheroid frames (symmetry axis per particle): the fast path.
@@ -269,9 +264,12 @@ impl Frames for SpheroidFrames {
         j: usize,
         r: &Vec3,
         k_e: Real,
-        opts: ContactOptions,
-    ) -> Option<Contact> {
-        contact_spheroids(r, &self.0[i], &self.0[j], k_e, opts)
+        guess: Real,
+    ) -> Result<Contact, Real> {
+        let (a, b) = (self.0[i].lanes(), self.0[j].lanes());
+        // One lane: `Ok` is never rejected.
+        kernel::contact_spheroids(&Vec3L::from_vec3(r), &a, &b, k_e, guess, true)
+            .map(|c| Contact::from_lanes(&c))
     }
 }
 
@@ -295,9 +293,11 @@ impl Frames for EllipsoidFrames {
         j: usize,
         r: &Vec3,
         k_e: Real,
-        opts: ContactOptions,
-    ) -> Option<Contact> {
-        contact_ellipsoids(r, &self.0[i], &self.0[j], k_e, opts)
+        guess: Real,
+    ) -> Result<Contact, Real> {
+        let opts =
+            ContactOptions { guess: (!guess.is_nan()).then_some(guess), reject_separated: true };
+        contact_ellipsoids(r, &self.0[i], &self.0[j], k_e, opts).ok_or(guess)
     }
 }
 
@@ -314,11 +314,12 @@ pub fn pair_force<F: Frames>(
 ) -> Option<PairForce> {
     let (i, j) = (entry.i as usize, entry.j as usize);
     let (r, k) = sys.boxx.minimum_image(&(state.pos[j] - state.pos[i]));
-    let guess = if entry.lambda.is_nan() { None } else { Some(entry.lambda) };
-    let opts = ContactOptions { guess, reject_separated: true };
-    let Some(c) = frames.contact(i, j, &r, sys.model.k_e, opts) else {
-        entry.mu = Real::INFINITY;
-        return None;
+    let c = match frames.contact(i, j, &r, sys.model.k_e, entry.lambda) {
+        Ok(c) => c,
+        Err(keep) => {
+            (entry.lambda, entry.mu) = (keep, Real::INFINITY);
+            return None;
+        }
     };
     entry.lambda = c.lambda;
     entry.mu = c.mu;

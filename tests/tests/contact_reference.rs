@@ -119,3 +119,44 @@ fn kernel_is_at_float64_accuracy() {
         }
     }
 }
+
+/// Contract of the certified first step (`kernel::certify`): from a warm start `delta` away
+/// from the reference `lambda`, a solve that stops after its one evaluation has `lambda` within
+/// `CERTIFIED_TOLERANCE` (plus the float64 floor of 1e-15) of the 50-digit value; a start the
+/// bound does not certify falls back to the bracketed iteration and ends at round-off too.
+/// Starts up to 1e-5 away (a warm pair moves 1e-6..1e-5 per step) must be certified in at least
+/// 40 of the 43 cases (all are, today), starts 1e-3 or more away in at most 3 (one is, a pair
+/// whose `g` is nearly quadratic): the bound must both hold and bite.
+#[test]
+fn certified_warm_step_is_within_its_bound_or_falls_back() {
+    use spherojam_core::contact::kernel::{self, CERTIFIED_TOLERANCE};
+    use spherojam_core::contact::lane::Vec3L;
+    let cases = public_cases();
+    for delta in [1e-7, -1e-6, 1e-5, -1e-4, 1e-3, 0.1] {
+        let mut certified = 0;
+        for case in &cases {
+            let (a, b) = (&case.a, &case.b);
+            let fa = SpheroidFrame::new(&a.shape, a.q.axis_x()).lanes();
+            let fb = SpheroidFrame::new(&b.shape, b.q.axis_x()).lanes();
+            let want = case.expected.lambda;
+            let guess = (want + delta).clamp(1e-6, 1.0 - 1e-6);
+            let r = Vec3L::from_vec3(&(b.r - a.r));
+            let c = kernel::contact_spheroids::<f64>(&r, &fa, &fb, case.k_e, guess, false)
+                .unwrap_or_else(|_| panic!("{}: rejected without reject_separated", case.id));
+            let err = (c.lambda - want).abs();
+            if c.iterations == 1.0 {
+                certified += 1;
+                let tol = CERTIFIED_TOLERANCE + 1e-15;
+                assert!(err <= tol, "{} delta {delta}: certified lambda off by {err:.3e}", case.id);
+            } else {
+                assert!(err <= 1e-14, "{} delta {delta}: fallback lambda off by {err:.3e}", case.id);
+            }
+        }
+        if delta.abs() <= 1e-5 {
+            assert!(certified >= 40, "delta {delta}: only {certified} of 43 certified");
+        }
+        if delta.abs() >= 1e-3 {
+            assert!(certified <= 3, "delta {delta}: {certified} of 43 far starts certified");
+        }
+    }
+}

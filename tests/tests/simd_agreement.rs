@@ -136,9 +136,32 @@ fn check_kernel<L: Lane>(cases: &[KernelCase], reject: bool, rep: &mut Report) {
         for (k, case) in chunk.iter().enumerate() {
             let who = format!("{} lane {k} of chunk {c_idx} (reject {reject}, {case:?})", L::NAME);
             let want = scalar_contact(case, reject);
-            let lane = got.as_ref().filter(|g| !g.rejected.test(k));
+            let lane = got.as_ref().ok().filter(|g| !g.rejected.test(k));
             match (lane, want) {
-                (None, None) => rep.note("rejection", 0.0),
+                (None, None) => {
+                    rep.note("rejection", 0.0);
+                    // The warm start a rejected pair keeps, lane against scalar.
+                    let one = |x: Vec3| Vec3L::<f64>::from_vec3(&x);
+                    let keep = match kernel::contact_spheroids::<f64>(
+                        &one(case.r),
+                        &case.a.lanes(),
+                        &case.b.lanes(),
+                        1.0,
+                        guess.extract(k),
+                        reject,
+                    ) {
+                        Err(l) => l,
+                        Ok(c) => panic!("scalar kernel of {who} not rejected: {c:?}"),
+                    };
+                    let kept = match &got {
+                        Err(l) => l.extract(k),
+                        Ok(g) => g.lambda.extract(k),
+                    };
+                    assert!(
+                        kept.to_bits() == keep.to_bits() || (kept.is_nan() && keep.is_nan()),
+                        "kept lambda of {who}: lanes {kept}, scalar {keep}"
+                    );
+                }
                 (Some(_), None) | (None, Some(_)) => {
                     panic!(
                         "rejection of {who}: lanes {}, scalar {}",

@@ -33,12 +33,57 @@ pub struct EvalL<L: Lane> {
     pub dg: L,
     /// `F(l) >= 1`: the pair does not overlap.
     pub separated: L::Mask,
+    /// Lanes where `root` is certified (see [`certify`]); never set unless asked for.
+    pub certified: L::Mask,
+    /// A root of `g` within [`CERTIFIED_TOLERANCE`] of the true one, in certified lanes.
+    pub root: L,
+}
+
+impl<L: Lane> EvalL<L> {
+    /// An evaluation without a certified root.
+    #[inline(always)]
+    pub fn plain(g: L, dg: L, separated: L::Mask) -> Self {
+        EvalL { g, dg, separated, certified: L::Mask::from_bool(false), root: g }
+    }
+}
+
+/// Largest error in `lambda` of a certified step ([`certify`]). The bound is exact in real
+/// arithmetic; in floating point the root of `g` is known only to the rounding of `g` itself
+/// (about `1e-16` of its terms over `|g'|`), as for any stop of the iteration.
+pub const CERTIFIED_TOLERANCE: Real = 1e-13;
+
+/// A certified root of the polynomial `h(t) = g(x0 + t) = sum_{k=0}^{6} c_k t^k` near `t = 0`
+/// (its Taylor coefficients at `x0`): the step `t1 = -c0 c1 / (c1^2 - c0 c2)` of the quadratic
+/// model (Halley's form) is accepted when, on `J = [t1 - eps, t1 + eps]` with
+/// `eps` = [`CERTIFIED_TOLERANCE`] and `tau = |t1| + eps`, the bound of `|h(t1)|`
+/// `res = |c0 + c1 t1 + c2 t1^2| + sum_{k>=3} |c_k| |t1|^k` and the lower bound of `|h'|` on `J`
+/// `m = |c1| - 2 |c2| tau - sum_{k>=3} k |c_k| tau^(k-1)` satisfy `m > 0` and `res <= m eps`:
+/// then `h` is monotonic on `J` and has its one root there, within `res / m <= eps` of `t1`.
+/// The result must also lie in `(eps, 1 - eps)`, where `g` has its only root (concave `F`).
+/// Returns `(x0 + t1, accepted)`.
+#[inline(always)]
+pub fn certify<L: Lane>(x0: L, c: [L; 7]) -> (L, L::Mask) {
+    let [c0, c1, c2, c3, c4, c5, c6] = c;
+    let t1 = -(c0 * c1) / (c1 * c1 - c0 * c2);
+    let a = t1.abs();
+    let eps = L::splat(CERTIFIED_TOLERANCE);
+    let (a3, a4, a5, a6) = (c3.abs(), c4.abs(), c5.abs(), c6.abs());
+    let res = (c0 + t1 * (c1 + t1 * c2)).abs() + a * a * a * (a3 + a * (a4 + a * (a5 + a * a6)));
+    let tau = a + eps;
+    let k = |x: Real| L::splat(x);
+    let slope = tau
+        * (k(2.0) * c2.abs()
+            + tau * (k(3.0) * a3 + tau * (k(4.0) * a4 + tau * (k(5.0) * a5 + tau * k(6.0) * a6))));
+    let m = c1.abs() - slope;
+    let root = x0 + t1;
+    let ok = m.gt(k(0.0)) & res.le(m * eps) & root.gt(eps) & root.lt(k(1.0) - eps);
+    (root, ok)
 }
 
 /// Result of [`maximise`] per lane.
 #[derive(Clone, Copy, Debug)]
 pub struct Maximum<L: Lane> {
-    /// The maximiser (meaningless in rejected lanes).
+    /// The maximiser (in rejected lanes: the iterate at which the lane was rejected).
     pub lambda: L,
     /// Evaluations of `g` this lane took (an integer), at most [`MAX_ITERATIONS`].
     pub evaluations: L,
@@ -46,64 +91,113 @@ pub struct Maximum<L: Lane> {
     pub rejected: L::Mask,
 }
 
+/// What [`maximise`] evaluates: `g` at a point, and on the first evaluation optionally a
+/// certified root as well.
+pub trait Objective<L: Lane> {
+    /// `g`, `g'` and the separation test at `l` (no certified root).
+    fn eval(&self, l: L) -> EvalL<L>;
+    /// The first evaluation: as [`Objective::eval`], and may offer a certified root
+    /// ([`certify`]), which ends the lane's iteration there.
+    #[inline(always)]
+    fn eval_first(&self, l: L) -> EvalL<L> {
+        self.eval(l)
+    }
+}
+
+/// The state of the iteration of [`maximise`] per lane.
+#[derive(Clone, Copy, Debug)]
+struct Iteration<L: Lane> {
+    x: L,
+    lo: L,
+    hi: L,
+    dx: L,
+    dx_old: L,
+    n: L,
+    rejected: L::Mask,
+    active: L::Mask,
+}
+
+impl<L: Lane> Iteration<L> {
+    /// The rules of [`super::solve`] for one evaluation `e` at `self.x`.
+    #[inline(always)]
+    fn update(&mut self, e: &EvalL<L>, reject_separated: bool) {
+        let zero = L::splat(0.0);
+        let tol = L::splat(STEP_TOLERANCE);
+        let Iteration { x, lo, hi, dx, dx_old, n, rejected, active } = self;
+        *n = L::select(*active, *n + L::splat(1.0), *n);
+        if reject_separated {
+            let r = *active & e.separated;
+            *rejected = *rejected | r;
+            *active = *active & !r;
+        }
+        // An exact root: stop with `x` as it is.
+        *active = *active & !e.g.eq(zero);
+        // A certified root: take it and stop.
+        let done = *active & e.certified;
+        *x = L::select(done, e.root, *x);
+        *active = *active & !done;
+        if !active.any() {
+            return;
+        }
+        let up = e.g.gt(zero);
+        *lo = L::select(*active & up, *x, *lo);
+        *hi = L::select(*active & !up, *x, *hi);
+        let step = e.g / e.dg;
+        // Converged: the Newton step is below the tolerance (and may not even move `x`,
+        // which the bracket test below would misread as leaving the bracket).
+        let small = *active & step.abs().lt(tol);
+        *x = L::select(small, *x - step, *x);
+        *active = *active & !small;
+        let newton = *x - step;
+        let accept = e.dg.ne(zero)
+            & newton.gt(*lo)
+            & newton.lt(*hi)
+            & (L::splat(2.0) * e.g).abs().le((*dx_old * e.dg).abs());
+        *dx_old = L::select(*active, *dx, *dx_old);
+        let next = L::select(accept, newton, L::splat(0.5) * (*lo + *hi));
+        *dx = L::select(*active, next - *x, *dx);
+        *x = L::select(*active, next, *x);
+        // A small bisection step says only that the bracket is small, not that `x` is
+        // accurate: stop on it only once the bracket is at round-off.
+        let stop = (accept & dx.abs().lt(tol)) | (*hi - *lo).lt(L::splat(4.0 * Real::EPSILON));
+        *active = *active & !stop;
+    }
+}
+
 /// Finds the maximiser in `[0, 1]` per lane, starting from `x0`, by the rules of
 /// [`super::solve`]. Lanes set in `rejected` are frozen from the start; with
-/// `reject_separated`, a lane whose iterate has `F >= 1` is rejected and frozen.
+/// `reject_separated`, a lane whose iterate has `F >= 1` is rejected and frozen. The first
+/// evaluation may certify a root ([`Objective::eval_first`]): one evaluation for a warm start
+/// near the root.
 #[inline(always)]
 pub fn maximise<L: Lane>(
-    mut eval: impl FnMut(L) -> EvalL<L>,
+    objective: &impl Objective<L>,
     x0: L,
     rejected: L::Mask,
     reject_separated: bool,
 ) -> Maximum<L> {
-    let zero = L::splat(0.0);
     let one = L::splat(1.0);
-    let tol = L::splat(STEP_TOLERANCE);
-    let (mut lo, mut hi) = (zero, one);
     // Keep the start strictly inside; NaN guesses fall back to the middle.
     let inside = x0.gt(L::splat(1e-12)) & x0.lt(L::splat(1.0 - 1e-12));
-    let mut x = L::select(inside, x0, L::splat(0.5));
-    let mut dx_old = one;
-    let mut dx = one;
-    let mut n = zero;
-    let mut rejected = rejected;
-    let mut active = !rejected;
-    let mut iteration = 0;
-    while iteration < MAX_ITERATIONS && active.any() {
-        iteration += 1;
-        let e = eval(x);
-        n = L::select(active, n + one, n);
-        if reject_separated {
-            let r = active & e.separated;
-            rejected = rejected | r;
-            active = active & !r;
-        }
-        // An exact root: stop with `x` as it is.
-        active = active & !e.g.eq(zero);
-        let up = e.g.gt(zero);
-        lo = L::select(active & up, x, lo);
-        hi = L::select(active & !up, x, hi);
-        let step = e.g / e.dg;
-        // Converged: the Newton step is below the tolerance (and may not even move `x`,
-        // which the bracket test below would misread as leaving the bracket).
-        let small = active & step.abs().lt(tol);
-        x = L::select(small, x - step, x);
-        active = active & !small;
-        let newton = x - step;
-        let accept = e.dg.ne(zero)
-            & newton.gt(lo)
-            & newton.lt(hi)
-            & (L::splat(2.0) * e.g).abs().le((dx_old * e.dg).abs());
-        dx_old = L::select(active, dx, dx_old);
-        let next = L::select(accept, newton, L::splat(0.5) * (lo + hi));
-        dx = L::select(active, next - x, dx);
-        x = L::select(active, next, x);
-        // A small bisection step says only that the bracket is small, not that `x` is
-        // accurate: stop on it only once the bracket is at round-off.
-        let stop = (accept & dx.abs().lt(tol)) | (hi - lo).lt(L::splat(4.0 * Real::EPSILON));
-        active = active & !stop;
+    let mut it = Iteration {
+        x: L::select(inside, x0, L::splat(0.5)),
+        lo: L::splat(0.0),
+        hi: one,
+        dx: one,
+        dx_old: one,
+        n: L::splat(0.0),
+        rejected,
+        active: !rejected,
+    };
+    if it.active.any() {
+        it.update(&objective.eval_first(it.x), reject_separated);
     }
-    Maximum { lambda: x, evaluations: n, rejected }
+    let mut iteration = 1;
+    while iteration < MAX_ITERATIONS && it.active.any() {
+        iteration += 1;
+        it.update(&objective.eval(it.x), reject_separated);
+    }
+    Maximum { lambda: it.x, evaluations: it.n, rejected: it.rejected }
 }
 
 /// A spheroid per lane in the world frame: unit symmetry axis `u`, `a^2` along it, `b^2`
@@ -173,9 +267,10 @@ impl<L: Lane> Invariants<L> {
         }
     }
 
-    /// `g = P'Q - PQ'`, its derivative, and whether `F = P/Q >= 1` at `l`.
+    /// `g = P'Q - PQ'`, its derivative, and whether `F = P/Q >= 1` at `l`; with `certify`
+    /// also a certified root from the Taylor coefficients of `g` at `l` ([`certify`]).
     #[inline(always)]
-    fn eval(&self, l: L) -> EvalL<L> {
+    fn evaluate(&self, l: L, certify: bool) -> EvalL<L> {
         let Invariants { rr, ta, tb, k, e, ba2, ds, da, db, .. } = *self;
         let one = L::splat(1.0);
         let two = L::splat(2.0);
@@ -203,7 +298,26 @@ impl<L: Lane> Invariants<L> {
         let p1 = l1 * n0 + l0 * n1;
         let p2 = L::splat(-2.0) * n0 + two * l1 * n1 + l0 * n2;
         // `Q > 0`, so `F = P/Q >= 1` is `P >= Q`: no division.
-        EvalL { g: p1 * q0 - p0 * q1, dg: p2 * q0 - p0 * q2, separated: p0.ge(q0) }
+        let (g, dg, separated) = (p1 * q0 - p0 * q1, p2 * q0 - p0 * q2, p0.ge(q0));
+        if !certify {
+            return EvalL::plain(g, dg, separated);
+        }
+        // Taylor coefficients at `l`: `a_k` of `P = l(1-l) N` (quartic; `P''' = -6 N' + 3 l1 N''`,
+        // `P'''' = -12 N''`), `b_k` of `Q = s D` (cubic; `Q''' = 3 s' D''`), and `c_m` of
+        // `g = P'Q - PQ'`, `c_m = sum_{i+j=m+1} (i - j) a_i b_j` (`c_0 = g`, `c_1 = g'`).
+        let k = |x: Real| L::splat(x);
+        let (a0, a1, a2) = (p0, p1, k(0.5) * p2);
+        let a3 = (k(-6.0) * n1 + k(3.0) * l1 * n2) * k(1.0 / 6.0);
+        let a4 = k(-0.5) * n2;
+        let (b0, b1, b2) = (q0, q1, k(0.5) * q2);
+        let b3 = k(0.5) * ds * d2;
+        let c2 = k(3.0) * a3 * b0 + a2 * b1 - a1 * b2 - k(3.0) * a0 * b3;
+        let c3 = k(4.0) * a4 * b0 + two * a3 * b1 - two * a1 * b3;
+        let c4 = k(3.0) * a4 * b1 + a3 * b2 - a2 * b3;
+        let c5 = two * a4 * b2;
+        let c6 = a4 * b3;
+        let (root, certified) = self::certify(l, [g, dg, c2, c3, c4, c5, c6]);
+        EvalL { g, dg, separated, certified, root }
     }
 
     /// `G(l)^-1 r` by the Woodbury identity.
@@ -218,6 +332,17 @@ impl<L: Lane> Invariants<L> {
         let alpha_a = p * ((s + q) * self.xa - q * self.c * self.xb) * inv_det;
         let alpha_b = q * ((s + p) * self.xb - p * self.c * self.xa) * inv_det;
         (*r - ua.scale(alpha_a) - ub.scale(alpha_b)).scale(L::splat(1.0) / s)
+    }
+}
+
+impl<L: Lane> Objective<L> for Invariants<L> {
+    #[inline(always)]
+    fn eval(&self, l: L) -> EvalL<L> {
+        self.evaluate(l, false)
+    }
+    #[inline(always)]
+    fn eval_first(&self, l: L) -> EvalL<L> {
+        self.evaluate(l, true)
     }
 }
 
@@ -247,7 +372,10 @@ pub struct SolutionL<L: Lane> {
 /// Solves for `lambda` between two spheroids per lane; `r = r_B - r_A`. `guess` is the
 /// starting `lambda` per lane, NaN for the sphere-equivalent cold start. With
 /// `reject_separated`, lanes whose bounding spheres are apart or whose `F` reaches 1 are
-/// rejected; `None` when every lane is.
+/// rejected. A rejected lane's `lambda` is the warm start to keep for the pair: the guess
+/// where the bounding spheres are apart, else the iterate at which `F` reached 1 (so a pair
+/// that stays separated does not pay the cold start again). `Err` (those lambdas) when every
+/// lane is rejected.
 #[inline(always)]
 pub fn solve_spheroids<L: Lane>(
     r: &Vec3L<L>,
@@ -255,14 +383,14 @@ pub fn solve_spheroids<L: Lane>(
     b: &SpheroidL<L>,
     guess: L,
     reject_separated: bool,
-) -> Option<SolutionL<L>> {
+) -> Result<SolutionL<L>, L> {
     let apart = if reject_separated {
         bounding_spheres_apart(r, a.bounding_radius_squared(), b.bounding_radius_squared())
     } else {
         L::Mask::from_bool(false)
     };
     if apart.all() {
-        return None;
+        return Err(guess);
     }
     let inv = Invariants::new(r, a, b);
     let cold = guess.is_nan();
@@ -275,12 +403,13 @@ pub fn solve_spheroids<L: Lane>(
     } else {
         guess
     };
-    let m = maximise(|l| inv.eval(l), x0, apart, reject_separated);
+    let m = maximise(&inv, x0, apart, reject_separated);
+    let lambda = L::select(apart, guess, m.lambda);
     if m.rejected.all() {
-        return None;
+        return Err(lambda);
     }
-    Some(SolutionL {
-        lambda: m.lambda,
+    Ok(SolutionL {
+        lambda,
         y: inv.g_inverse_r(m.lambda, r, &a.axis, &b.axis),
         iterations: m.evaluations,
         rejected: m.rejected,
@@ -352,8 +481,9 @@ pub fn assemble<L: Lane>(
     }
 }
 
-/// Contact of two spheroids per lane; `r = r_B - r_A`, `guess` NaN for a cold start. `None`
-/// only with `reject_separated` when every lane is rejected.
+/// Contact of two spheroids per lane; `r = r_B - r_A`, `guess` NaN for a cold start. Rejected
+/// lanes carry the `lambda` to keep ([`solve_spheroids`]); `Err` (those lambdas) only with
+/// `reject_separated` when every lane is rejected.
 #[inline(always)]
 pub fn contact_spheroids<L: Lane>(
     r: &Vec3L<L>,
@@ -362,10 +492,10 @@ pub fn contact_spheroids<L: Lane>(
     k_e: L,
     guess: L,
     reject_separated: bool,
-) -> Option<ContactL<L>> {
+) -> Result<ContactL<L>, L> {
     let sol = solve_spheroids(r, a, b, guess, reject_separated)?;
     let lever_a = a.apply_inverse_belonging(&sol.y).scale(L::splat(1.0) - sol.lambda);
-    Some(assemble(r, sol.lambda, &sol.y, lever_a, k_e, sol.iterations, sol.rejected))
+    Ok(assemble(r, sol.lambda, &sol.y, lever_a, k_e, sol.iterations, sol.rejected))
 }
 
 /// Velocities of a pair per lane, for contact dissipation.

@@ -152,7 +152,8 @@ impl Contact {
 
 /// Contact of two spheroids (fast path); `r = r_B - r_A` (for instance a minimum image).
 /// `None` only with `reject_separated` for a pair that does not overlap. This is
-/// [`kernel::contact_spheroids`] on `f64`.
+/// [`kernel::contact_spheroids`] on `f64` (which also says what `lambda` a rejected pair
+/// keeps).
 pub fn contact_spheroids(
     r: &Vec3,
     a: &SpheroidFrame,
@@ -167,7 +168,8 @@ pub fn contact_spheroids(
         k_e,
         spheroid::lane_guess(&opts),
         opts.reject_separated,
-    )?;
+    )
+    .ok()?;
     Some(Contact::from_lanes(&c))
 }
 

@@ -6,6 +6,9 @@
 //! rule of Numerical Recipes' `rtsafe`). So the iteration never leaves `[0, 1]`, never
 //! produces NaN from finite input, and stops after at most [`MAX_ITERATIONS`] evaluations.
 //!
+//! The first evaluation of the spheroid path may end the iteration at once with a root
+//! certified by a bound on the Taylor polynomial of `g` ([`kernel::certify`]).
+//!
 //! The iteration itself is written once, over lanes, in [`kernel::maximise`]; [`maximise`] is
 //! its scalar instantiation for the general path.
 
@@ -21,9 +24,8 @@ pub const MAX_ITERATIONS: u32 = 96;
 /// after such a step is within about `C 1e-18` of the root. `mu` is stationary in `lambda`
 /// and is off by less still; the contact point and forces move with `lambda` itself, so for
 /// needles (large `C`) the spheroid and general paths can differ by ~1e-12 relative, the
-/// conditioning-scaled bound of `tests/contact_properties.rs`. A tolerance of `1e-13` would
-/// confirm, at one more evaluation per pair (2.9 instead of 2.0 per pair warm, 3.7 instead of
-/// 3.25 cold, on the sheared bench state; about 8 % of a step).
+/// conditioning-scaled bound of `tests/contact_properties.rs`. (A warm start near the root
+/// usually stops earlier, at the certified first step of [`kernel::certify`].)
 pub(crate) const STEP_TOLERANCE: Real = 1e-9;
 
 /// What one evaluation returns.
@@ -42,18 +44,21 @@ pub struct Eval {
 /// [`kernel::maximise`], the one implementation of the rules above, on `f64`.
 #[inline]
 pub fn maximise(
-    mut eval: impl FnMut(Real) -> Eval,
+    eval: impl Fn(Real) -> Eval,
     x0: Real,
     reject_separated: bool,
 ) -> Option<(Real, u32)> {
-    let m = kernel::maximise(
-        |l: Real| {
-            let e = eval(l);
-            EvalL { g: e.g, dg: e.dg, separated: e.separated }
-        },
-        x0,
-        false,
-        reject_separated,
-    );
+    let m = kernel::maximise(&Scalar(eval), x0, false, reject_separated);
     if m.rejected { None } else { Some((m.lambda, m.evaluations as u32)) }
+}
+
+/// A scalar evaluation as a [`kernel::Objective`] (no certified root).
+struct Scalar<E>(E);
+
+impl<E: Fn(Real) -> Eval> kernel::Objective<Real> for Scalar<E> {
+    #[inline(always)]
+    fn eval(&self, l: Real) -> EvalL<Real> {
+        let e = (self.0)(l);
+        EvalL::plain(e.g, e.dg, e.separated)
+    }
 }

@@ -81,6 +81,7 @@ pub fn solve(
         &b.lanes(),
         lane_guess(&opts),
         opts.reject_separated,
-    )?;
+    )
+    .ok()?;
     Some(PwSolution { lambda: sol.lambda, y: sol.y.to_vec3(), iterations: sol.iterations as u32 })
 }
