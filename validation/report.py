@@ -159,7 +159,7 @@ for phi, t, e in taus:
 def decay(run_dir):
     """The decay of one relaxation run, read from its time series (independently of the
     engine's summary): decades of p in the run's fit window (`fit_p_min < p < fit_p_max` of
-    its run.toml, ERRATA's 1e-8 and 1e-4 by default), the rms of ln p about its least-squares
+    its run.toml, the default 1e-8 and 1e-4), the rms of ln p about its least-squares
     line there, and that line's R^2."""
     import tomllib
     with open(os.path.join(run_dir, "run.toml"), "rb") as f:

@@ -98,7 +98,7 @@ shear_rate = [1e-4, 3e-4, 1e-3]" "strain = 5.0"
   # the next, where t = 6e4 left only 1.9 decades in the window). Each point is 2e6 steps of
   # pre-shear, about 20 minutes of one core; the densities span phi >= 0.62 (below it the
   # decay is gas-like) up to 0.675, longest first (0.675 relaxes ~20 minutes more), so that
-  # two jobs stay busy. Fit window 1e-7 < p < 1e-4 (ERRATA's default floor is 1e-8): at 0.62
+  # two jobs stay busy. Fit window 1e-7 < p < 1e-4 (the seed's default floor is 1e-8): at 0.62
   # rearrangements kick p back up to ~1.5e-8 once it reaches 1e-8, which made one realisation's
   # fit there R^2 0.74 (tau 244) against 0.9998 (tau 104) with the floor at 1e-7.
   spec relax relax "alpha = [1.2]

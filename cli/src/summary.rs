@@ -134,7 +134,7 @@ pub fn summarize(table: &Table, protocol: &str, transient: f64, fit: Option<(f64
         q.insert("B_p".into(), est_json(&block_average(&bag)));
         q.insert("mu".into(), est_json(&ratio(&sigma, &p)));
         q.insert("p_el_over_p".into(), est_json(&ratio(&table.column("p_el", &steady), &p)));
-        // S2 from the time-averaged order tensor (ERRATA), error from its projection.
+        // S2 from the time-averaged order tensor (docs/physics.md), error from its projection.
         let comp = |n: &str| table.column(n, &steady);
         let (xx, yy, zz, xy, xz, yz) =
             (comp("q_xx"), comp("q_yy"), comp("q_zz"), comp("q_xy"), comp("q_xz"), comp("q_yz"));

@@ -2,7 +2,7 @@
 //! dissipation, written once for every backend), reservoir drag, the object-safe
 //! [`ForceBackend`] trait and the serial reference backend.
 //!
-//! Sign conventions (ERRATA items 1-2): for a pair `(i, j)` with minimum-image separation
+//! Sign conventions (physics.md corrections 1-2): for a pair `(i, j)` with minimum-image separation
 //! `r_ij = r_i - r_j` and force `f_ij` on `i` from `j`, the pressure-tensor sums are
 //! `V P_ab = sum_{i<j} r_ij,a f_ij,b`, so `p = tr(P)/3 > 0` under compression.
 
@@ -25,7 +25,7 @@ pub enum Dissipation {
     /// Contact dissipation with rotation (seed eqs. 1.27-1.28): `f = -k_d (v_i^C - v_j^C)` at
     /// the contact point.
     Contact,
-    /// Reservoir dissipation (seed eq. 1.22 with rotation, ERRATA): drag against the affine
+    /// Reservoir dissipation (seed eq. 1.22 with rotation, docs/physics.md): drag against the affine
     /// flow integrated over each particle's volume.
     Reservoir,
 }
@@ -351,7 +351,7 @@ pub fn pair_force<F: Frames>(
     })
 }
 
-/// Reservoir drag on particle `i` (RD with rotation, ERRATA): with uniform drag density over
+/// Reservoir drag on particle `i` (RD with rotation, docs/physics.md): with uniform drag density over
 /// the volume, force `-k_d (v - gamma_dot y e_x)` and torque
 /// `-k_d K omega + k_d gamma_dot (0, S_yz, -S_yy)`, where `K = I/m` and `S = (1/V) int rho rho^T`
 /// are world-frame shape tensors (for a sphere: zero torque at `omega = -gamma_dot/2 e_z`).

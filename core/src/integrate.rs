@@ -16,8 +16,8 @@
 //!   The forces of the state after a step are those of step 3 and are reused by the next
 //!   step, so a sample's dissipative stress is that of the predicted velocities (the
 //!   convention of LAMMPS and HOOMD-blue for velocity-dependent pair forces); it differs from
-//!   the stress at the final velocities by `O(dt^2)`. The predictor uses the masses (ERRATA
-//!   item 5).
+//!   the stress at the final velocities by `O(dt^2)`. The predictor uses the masses (physics.md
+//!   correction 5).
 //! * **Overdamped RD** (`m -> 0`): the velocities follow from force balance with the reservoir,
 //!   `v = gamma_dot y e_x + f_el / k_d`, `omega = K^-1 (gamma_dot (0, S_yz, -S_yy) + tau_el / k_d)`
 //!   (see [`crate::force::reservoir_drag`]), and Heun's method (Euler predictor, trapezoidal

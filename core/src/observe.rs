@@ -1,13 +1,13 @@
 //! Observables of one sample, cheap enough to take every few steps.
 //!
-//! Pressure tensor (ERRATA items 1-2): `P = P_kin + P_dis + P_el`,
+//! Pressure tensor (physics.md corrections 1-2): `P = P_kin + P_dis + P_el`,
 //! `P_kin = (1/V) sum_i m_i dv_i dv_i^T` with `dv_i = v_i - gamma_dot y_i e_x`,
 //! `P_el,ab = (1/V) sum_{i<j} r_ij,a f_ij,b` (and `P_dis` the same with the CD forces),
 //! `r_ij = r_i - r_j`. Then `p = tr(P)/3 > 0` under compression and the shear stress
 //! `sigma = -P_yx > 0` under positive shear. Normal-stress differences
 //! `N1 = P_xx - P_yy`, `N2 = P_yy - P_zz`.
 //!
-//! Orientation (ERRATA): `O_k = <(u.e_k)^2>` over particles (k = flow x, gradient y,
+//! Orientation (docs/physics.md): `O_k = <(u.e_k)^2>` over particles (k = flow x, gradient y,
 //! vorticity z; they sum to 1); `Q = <(3/2) u u^T - (1/2) I>`, `S2` its largest eigenvalue with
 //! the director; `<P2(u_i.u_j)>` over contacting pairs. Rotation rate `-<omega_z>/gamma_dot`
 //! (1/2 for a free sphere; NaN without shear). Contact number `z = 2 N_c / N`, and without

@@ -1,7 +1,7 @@
 //! Consistency contracts of the engine's force pipeline (neighbour list, Lees-Edwards images,
 //! serial backend, virials), each checked against something computed independently here.
 //!
-//! Sign convention (ERRATA items 1-2): `W_ab = sum_{i<j} r_ij,a f_ij,b` with `r_ij = r_i - r_j`
+//! Sign convention (physics.md corrections 1-2): `W_ab = sum_{i<j} r_ij,a f_ij,b` with `r_ij = r_i - r_j`
 //! the minimum image and `f_ij` the elastic force on `i` (`ForceTotals::virial_el`, not divided
 //! by `V`); `p_el = tr(W)/(3V)`, `sigma_el = -W_yx / V`.
 //!

@@ -36,7 +36,7 @@
 //!   `eta_p ~ (phi_J - phi)^(-beta)` (eqs. 1.1, 1.13).
 //! * The mapping exponent on the energy is `w = 1 / y_E = -h / (2 q)` (eqs. 1.17, 1.18),
 //!   [`CollapseFit::mapping_exponent`]; the mapping's `A`, `c` and `w` are reported separately
-//!   (ERRATA item 4).
+//!   (physics.md correction 4).
 
 #![cfg(feature = "std")]
 
