@@ -8,9 +8,7 @@
 
 use crate::contact::kernel::{self, MotionL, pair_terms, virial};
 use crate::contact::lane::Vec3L;
-use crate::contact::{
-    Contact, ContactOptions, EllipsoidFrame, SpheroidFrame, contact_ellipsoids,
-};
+use crate::contact::{Contact, ContactOptions, EllipsoidFrame, SpheroidFrame, contact_ellipsoids};
 use crate::lees_edwards::LeesEdwards;
 use crate::math::{Mat3, Real, Vec3};
 use crate::neighbor::{NeighborList, PairEntry};
@@ -238,8 +236,14 @@ pub trait Frames {
     fn prepare(&mut self, table: &SpeciesTable, state: &State);
     /// Contact of `i` and `j` with separation `r = r_j - r_i`, warm-started from `guess` (NaN:
     /// cold start), rejecting separated pairs: `Err` with the `lambda` the pair keeps.
-    fn contact(&self, i: usize, j: usize, r: &Vec3, k_e: Real, guess: Real)
-    -> Result<Contact, Real>;
+    fn contact(
+        &self,
+        i: usize,
+        j: usize,
+        r: &Vec3,
+        k_e: Real,
+        guess: Real,
+    ) -> Result<Contact, Real>;
 }
 
 /// Spheroid frames (symmetry axis per particle): the fast path.

@@ -110,16 +110,40 @@ pub fn max_stable_dt(
     1.0 / rate
 }
 
-/// Body-frame angular momentum `I_body R^T omega` of a particle with orientation `rot`.
-#[inline]
-pub fn body_momentum(sp: &Species, rot: &Mat3, omega: &Vec3) -> Vec3 {
-    sp.inertia.component_mul(&rot.tr_mul(omega))
+/// The per-species constants of a velocity-Verlet step, computed once per step instead of per
+/// particle (a division is the slowest arithmetic operation).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Rigid {
+    /// `h / m` for the half step `h = dt/2`.
+    pub h_over_m: Real,
+    /// Principal moments `I_k`.
+    pub inertia: Vec3,
+    /// `1 / I_k`.
+    pub rate: Vec3,
 }
 
-/// World-frame angular velocity `R I_body^-1 L_body`.
-#[inline]
-pub fn angular_velocity(sp: &Species, rot: &Mat3, l_body: &Vec3) -> Vec3 {
-    rot * l_body.component_div(&sp.inertia)
+impl Rigid {
+    /// The constants of `sp` for the half step `h`.
+    pub fn new(sp: &Species, h: Real) -> Self {
+        let i = sp.inertia;
+        Rigid {
+            h_over_m: h / sp.mass,
+            inertia: i,
+            rate: Vec3::new(1.0 / i.x, 1.0 / i.y, 1.0 / i.z),
+        }
+    }
+
+    /// Body-frame angular momentum `I_body R^T omega` at orientation `rot`.
+    #[inline]
+    pub fn body_momentum(&self, rot: &Mat3, omega: &Vec3) -> Vec3 {
+        self.inertia.component_mul(&rot.tr_mul(omega))
+    }
+
+    /// World-frame angular velocity `R I_body^-1 L_body` at orientation `rot`.
+    #[inline]
+    pub fn angular_velocity(&self, rot: &Mat3, l_body: &Vec3) -> Vec3 {
+        rot * l_body.component_mul(&self.rate)
+    }
 }
 
 /// Torque-free rotation of a rigid body for a time `h`: `q` (body to world) and the
@@ -129,11 +153,10 @@ pub fn angular_velocity(sp: &Species, rot: &Mat3, l_body: &Vec3) -> Vec3 {
 /// 1997). Each sub-rotation is exact, so the world-frame angular momentum `R l` is conserved
 /// to round-off; its angle is taken by the Cayley map, `tan(theta/2) = h l_k / (2 I_k)`,
 /// which is `theta = h l_k / I_k` to third order and keeps the quaternion and `l` rotating
-/// by exactly the same angle. Second order, time-reversible, symplectic.
+/// by exactly the same angle. Second order, time-reversible, symplectic. `rate` is `1/I_k`
+/// ([`Rigid::rate`]).
 #[inline]
-pub fn free_rotation(q: Quat, l: Vec3, inertia: &Vec3, h: Real) -> (Quat, Vec3) {
-    // The rates `1/I_k` off the dependency chain of the five sub-rotations.
-    let rate = [1.0 / inertia.x, 1.0 / inertia.y, 1.0 / inertia.z];
+pub fn free_rotation(q: Quat, l: Vec3, rate: &Vec3, h: Real) -> (Quat, Vec3) {
     let mut l = l;
     let mut q = [q.w, q.x, q.y, q.z];
     for (k, f) in [(0, 0.5), (1, 0.5), (2, 1.0), (1, 0.5), (0, 0.5)] {
@@ -216,7 +239,7 @@ mod tests {
             let (mut q, mut l) = (q0, l0);
             let (mut dl, mut de): (Real, Real) = (0.0, 0.0);
             for _ in 0..steps {
-                (q, l) = free_rotation(q, l, &inertia, h);
+                (q, l) = free_rotation(q, l, &inertia.map(|x| 1.0 / x), h);
                 dl = dl.max((q.to_matrix() * l - lw0).norm());
                 de = de.max((energy(&l) / e0 - 1.0).abs());
                 assert!((q.norm_squared() - 1.0).abs() < 1e-14);

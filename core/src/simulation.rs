@@ -7,8 +7,7 @@ use crate::force::{
     Dissipation, ForceBackend, ForceOutput, ForceTotals, System, Task, add_reservoir_drag,
 };
 use crate::integrate::{
-    Dynamics, advance_quat, angular_velocity, body_momentum, free_rotation, overdamped_velocities,
-    trapezoid_quat,
+    Dynamics, Rigid, advance_quat, free_rotation, overdamped_velocities, trapezoid_quat,
 };
 use crate::lees_edwards::BoxError;
 use crate::math::{Real, Vec3};
@@ -167,6 +166,8 @@ pub struct Simulation {
     wraps: Vec<i32>,
     /// Body-frame angular momenta after the drift (velocity Verlet).
     spin: Vec<Vec3>,
+    /// Per-species constants of the velocity-Verlet step.
+    rigid: Vec<Rigid>,
     /// Steps taken.
     pub step: u64,
     /// Simulation time.
@@ -221,6 +222,7 @@ impl Simulation {
             pred_forces: ForceOutput::default(),
             wraps: Vec::new(),
             spin: Vec::new(),
+            rigid: Vec::new(),
             step: 0,
             time: 0.0,
             strain_base: strain,
@@ -408,10 +410,12 @@ impl Simulation {
             self.pred.clone_from(&self.state);
         }
         self.spin.resize(n, Vec3::zeros());
+        self.rigid.clear();
+        self.rigid.extend(self.sys.species.species.iter().map(|sp| Rigid::new(sp, h)));
         {
             // Half kick, drift, free rotation; the state the forces are evaluated at has the
             // velocities predicted with the old forces.
-            let (sys, f) = (&self.sys, &self.forces);
+            let (sys, f, rigid) = (&self.sys, &self.forces, &self.rigid);
             let (s, p) = (&mut self.state, &mut self.pred);
             let (species, omega) = (&s.species, &s.omega);
             let mut tasks: Vec<Task<'_>> = Vec::new();
@@ -429,18 +433,18 @@ impl Simulation {
                 tasks.push(Box::new(move || {
                     for k in 0..pos.len() {
                         let i = first + k;
-                        let sp = &sys.species.species[species[i] as usize];
-                        let dv = f.force[i] * (h / sp.mass);
+                        let c = &rigid[species[i] as usize];
+                        let dv = f.force[i] * c.h_over_m;
                         let mut v = vel[k] + dv;
                         let rot = quat[k].to_matrix();
-                        let l = body_momentum(sp, &rot, &omega[i]) + rot.tr_mul(&f.torque[i]) * h;
+                        let l = c.body_momentum(&rot, &omega[i]) + rot.tr_mul(&f.torque[i]) * h;
                         pos[k] += v * dt;
                         let _ = sys.boxx.wrap(&mut pos[k], &mut v);
-                        let (q, l) = free_rotation(quat[k], l, &sp.inertia, dt);
+                        let (q, l) = free_rotation(quat[k], l, &c.rate, dt);
                         (vel[k], quat[k], spin[k]) = (v, q, l);
                         let rot = q.to_matrix();
                         (ppos[k], pquat[k], pvel[k]) = (pos[k], q, v + dv);
-                        pomega[k] = angular_velocity(sp, &rot, &(l + rot.tr_mul(&f.torque[i]) * h));
+                        pomega[k] = c.angular_velocity(&rot, &(l + rot.tr_mul(&f.torque[i]) * h));
                     }
                 }));
             }
@@ -457,7 +461,7 @@ impl Simulation {
         core::mem::swap(&mut self.forces, &mut self.pred_forces);
         {
             // Second half kick with the new forces.
-            let (sys, f, spin) = (&self.sys, &self.forces, &self.spin);
+            let (rigid, f, spin) = (&self.rigid, &self.forces, &self.spin);
             let s = &mut self.state;
             let (species, quat, pos) = (&s.species, &s.quat, &s.pos);
             let mut tasks: Vec<Task<'_>> = Vec::new();
@@ -471,11 +475,11 @@ impl Simulation {
                 tasks.push(Box::new(move || {
                     for k in 0..vel.len() {
                         let i = c * chunk + k;
-                        let sp = &sys.species.species[species[i] as usize];
-                        vel[k] += f.force[i] * (h / sp.mass);
+                        let c = &rigid[species[i] as usize];
+                        vel[k] += f.force[i] * c.h_over_m;
                         let rot = quat[i].to_matrix();
                         let l = spin[i] + rot.tr_mul(&f.torque[i]) * h;
-                        omega[k] = angular_velocity(sp, &rot, &l);
+                        omega[k] = c.angular_velocity(&rot, &l);
                         if bad.is_none() && !finite(&pos[i], &vel[k], &omega[k]) {
                             *bad = Some(i);
                         }
