@@ -6,6 +6,7 @@
 //! unbounded (a run may reach strain 1000); the offset is reduced modulo `L_x` from it, so it
 //! stays accurate to round-off of the strain itself.
 
+use crate::contact::lane::{Lane, Vec3L};
 use crate::math::{Real, Vec3, floor, round_nearest};
 
 /// Why a box is unusable.
@@ -136,6 +137,24 @@ impl LeesEdwards {
         (d, k as i32)
     }
 
+    /// [`LeesEdwards::minimum_image`] per lane, with the same operations (so lane `i` has the
+    /// bits of the scalar result for `d` of lane `i`); `k` as a lane number.
+    #[inline(always)]
+    pub fn minimum_image_lanes<L: Lane>(&self, d: &Vec3L<L>) -> (Vec3L<L>, L) {
+        let (l, inv) = (&self.lengths, &self.inv_lengths);
+        let round = |x: L| {
+            let magic = L::splat(6_755_399_441_055_744.0);
+            L::select(x.abs().lt(L::splat(2_251_799_813_685_248.0)), (x + magic) - magic, x)
+        };
+        let mut d = *d;
+        let k = -round(d.y * L::splat(inv.y));
+        d.y = d.y + k * L::splat(l.y);
+        d.x = d.x + k * L::splat(self.offset);
+        d.x = d.x - L::splat(l.x) * round(d.x * L::splat(inv.x));
+        d.z = d.z - L::splat(l.z) * round(d.z * L::splat(inv.z));
+        (d, k)
+    }
+
     /// Velocity of the image of `j` in the minimum-image convention: `v_j + k gamma_dot L_y e_x`.
     #[inline]
     pub fn image_velocity(&self, v: &Vec3, k: i32) -> Vec3 {
@@ -195,6 +214,33 @@ mod tests {
         assert!((d - Vec3::new(2.5, 1.0, 0.0)).norm() < 1e-14, "{d:?}");
         let v = b.image_velocity(&Vec3::zeros(), k);
         assert!((v.x - 1.0).abs() < 1e-15);
+    }
+
+    /// Contract of [`LeesEdwards::minimum_image_lanes`]: each lane has the bits of the scalar
+    /// [`LeesEdwards::minimum_image`] (separations within and across the sheared boundary, a
+    /// far pair, NaN).
+    #[test]
+    fn minimum_image_lanes_are_the_scalar_bits() {
+        let mut b = LeesEdwards::new(Vec3::new(7.3, 9.1, 8.7), 1e-3).unwrap();
+        b.set_strain(12.345);
+        let mut s = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            ((s >> 11) as Real / (1u64 << 53) as Real - 0.5) * 30.0
+        };
+        let mut ds: alloc::vec::Vec<Vec3> =
+            (0..200).map(|_| Vec3::new(next(), next(), next())).collect();
+        ds.push(Vec3::new(Real::NAN, 1.0, 2.0));
+        ds.push(Vec3::new(3.65, 4.55, -4.35));
+        for d in ds {
+            let (want, k) = b.minimum_image(&d);
+            let (got, kl) = b.minimum_image_lanes::<Real>(&Vec3L::from_vec3(&d));
+            let same = |x: Real, y: Real| x.to_bits() == y.to_bits() || (x.is_nan() && y.is_nan());
+            assert!(same(got.x, want.x) && same(got.y, want.y) && same(got.z, want.z), "{d:?}");
+            assert!(kl.is_nan() || kl as i32 == k, "{d:?}: k {kl} vs {k}");
+        }
     }
 
     #[test]

@@ -35,6 +35,7 @@ pub mod math;
 pub mod neighbor;
 pub mod observe;
 pub mod orientation;
+pub mod pipeline;
 pub mod rng;
 pub mod setup;
 pub mod shape;

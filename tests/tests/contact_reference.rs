@@ -149,7 +149,11 @@ fn certified_warm_step_is_within_its_bound_or_falls_back() {
                 let tol = CERTIFIED_TOLERANCE + 1e-15;
                 assert!(err <= tol, "{} delta {delta}: certified lambda off by {err:.3e}", case.id);
             } else {
-                assert!(err <= 1e-14, "{} delta {delta}: fallback lambda off by {err:.3e}", case.id);
+                assert!(
+                    err <= 1e-14,
+                    "{} delta {delta}: fallback lambda off by {err:.3e}",
+                    case.id
+                );
             }
         }
         if delta.abs() <= 1e-5 {

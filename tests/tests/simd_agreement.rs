@@ -23,17 +23,19 @@
 //! backend choice relies on. Failures name the quantity, the particle (or pair or lane) and the
 //! difference. Run with `--nocapture` to see the largest differences found.
 
-use spherojam_backends::simd_backend::{LaneFrames, simd_description, simd_pairs};
+use spherojam_backends::simd_backend::{simd_description, simd_pairs};
 use spherojam_backends::{BackendKind, RayonSimdBackend, SimdBackend};
 use spherojam_benches::{Packing, bench_simulation, dense_pairs};
 use spherojam_core::contact::kernel::{self, SpheroidL};
 use spherojam_core::contact::lane::{Lane, LaneMask, Vec3L, f64x4, f64x8};
 use spherojam_core::contact::{Contact, ContactOptions, SpheroidFrame, contact_spheroids};
 use spherojam_core::force::{
-    Dissipation, ForceBackend, ForceOutput, ForceTotals, Model, SerialBackend, System, serial_pairs,
+    Dissipation, ForceBackend, ForceOutput, ForceTotals, Frames, Model, SerialBackend,
+    SpheroidFrames, System, serial_pairs,
 };
 use spherojam_core::integrate::{DEFAULT_DT, Dynamics};
 use spherojam_core::neighbor::{DEFAULT_SKIN, NeighborList, PairEntry};
+use spherojam_core::pipeline::Pipeline;
 use spherojam_core::rng::{Xoshiro256pp, uniform_in, unit_quaternion, unit_vector};
 use spherojam_core::setup::{Mixture, sheared_mixture};
 use spherojam_core::simulation::Simulation;
@@ -425,16 +427,16 @@ fn check_list<L: Lane>(
     state: &State,
     entries: &[PairEntry],
 ) {
-    let mut frames = LaneFrames::default();
+    let mut frames = SpheroidFrames::default();
     frames.prepare(&sys.species, state);
     let run = |simd: bool| {
         let mut pairs = entries.to_vec();
         let mut out = ForceOutput::default();
         out.reset(state.len());
         let totals = if simd {
-            simd_pairs::<L>(&frames, sys, state, &mut pairs, &mut out)
+            simd_pairs::<L>(&mut Pipeline::default(), &frames, sys, state, &mut pairs, &mut out)
         } else {
-            serial_pairs(&frames.frames, sys, state, &mut pairs, &mut out)
+            serial_pairs(&frames, sys, state, &mut pairs, &mut out)
         };
         Eval { out, totals, pairs }
     };
@@ -453,6 +455,7 @@ fn simd_tail_and_short_lists() {
     for len in 0..=17 {
         for start in [0, 3, sorted.len() - 17] {
             let list = &sorted[start..start + len];
+            check_list::<f64>(&mut rep, &format!("{len} pairs from {start}"), sys, state, list);
             check_list::<f64x4>(&mut rep, &format!("{len} pairs from {start}"), sys, state, list);
             check_list::<f64x8>(&mut rep, &format!("{len} pairs from {start}"), sys, state, list);
         }

@@ -444,6 +444,13 @@ pub struct ContactL<L: Lane> {
     pub rejected: L::Mask,
 }
 
+/// The rescaling factor `mu = sqrt(lambda (1 - lambda) r.y)` of a converged solve
+/// (`y = G^-1 r`).
+#[inline(always)]
+pub fn rescaling_factor<L: Lane>(r: &Vec3L<L>, lambda: L, y: &Vec3L<L>) -> L {
+    (lambda * (L::splat(1.0) - lambda) * r.dot(y)).sqrt()
+}
+
 /// The contact from a converged solve (`lambda`, `y = G^-1 r`) and the lever
 /// `lever_a = (1-lambda) B_A^-1 y`; see [`super`] for the equations.
 #[inline(always)]
@@ -456,10 +463,26 @@ pub fn assemble<L: Lane>(
     iterations: L,
     rejected: L::Mask,
 ) -> ContactL<L> {
+    let mu = rescaling_factor(r, lambda, y);
+    let mut c = assemble_with_mu(r, lambda, mu, y, lever_a, k_e);
+    (c.iterations, c.rejected) = (iterations, rejected);
+    c
+}
+
+/// [`assemble`] with `mu` already computed by [`rescaling_factor`] (no iterations counted,
+/// no lane rejected).
+#[inline(always)]
+pub fn assemble_with_mu<L: Lane>(
+    r: &Vec3L<L>,
+    lambda: L,
+    mu: L,
+    y: &Vec3L<L>,
+    lever_a: Vec3L<L>,
+    k_e: L,
+) -> ContactL<L> {
     let one = L::splat(1.0);
     let l = lambda;
     let ll = l * (one - l);
-    let mu = (ll * r.dot(y)).sqrt();
     let lever_b = lever_a - *r;
     let overlap = mu.lt(one);
     let om = one - mu;
@@ -476,8 +499,8 @@ pub fn assemble<L: Lane>(
         tau_a: lever_a.cross(&f_a),
         f_b,
         tau_b: lever_b.cross(&f_b),
-        iterations,
-        rejected,
+        iterations: L::splat(0.0),
+        rejected: L::Mask::from_bool(false),
     }
 }
 

@@ -1,0 +1,311 @@
+//! The pair pipeline of the spheroid path, written once over a [`Lane`]: with `L = f64` it
+//! handles one pair at a time, with a SIMD lane type `L::LANES` pairs at once. Every lane runs
+//! the operations of [`crate::force::pair_force`] on its own pair, so each pair gets the bits of
+//! the serial backend whatever its neighbours in a vector (the contract of
+//! `tests/simd_agreement.rs`). The stages, over the listed pairs in list order:
+//!
+//! 1. **prefilter** in lanes: the minimum-image separation and the bounding-sphere test
+//!    ([`kernel::bounding_spheres_apart`]); pairs whose bounding spheres are apart are settled
+//!    (`mu = inf`, `lambda` kept), the others are appended to a block of candidates;
+//! 2. per full block, **gather** the candidates' bodies, warm starts and (contact dissipation)
+//!    velocities into columns, so that their cache misses overlap;
+//! 3. **solve** `lambda`, `G^-1 r` and `mu` on full vectors of candidates
+//!    ([`kernel::solve_spheroids`], one evaluation for a certified warm start), then update
+//!    each entry's `lambda` and `mu` and **pack** the contacts (`mu < 1`, or NaN, as
+//!    `pair_force`) to the front of the columns;
+//! 4. **assemble** levers, energy, elastic and dissipative forces and torques on full vectors
+//!    of contacts only;
+//! 5. **emit** each contact in list order.
+//!
+//! The scratch columns live in a [`Pipeline`] that the caller keeps, so a step allocates
+//! nothing.
+
+use crate::contact::SpheroidFrame;
+use crate::contact::kernel::{self, MotionL, SpheroidL};
+use crate::contact::lane::{Lane, LaneMask, MAX_LANES, Vec3L};
+use crate::force::{Dissipation, PairForce, System};
+use crate::math::{Real, Vec3};
+use crate::neighbor::PairEntry;
+use crate::state::State;
+use alloc::boxed::Box;
+
+/// Candidate pairs per block.
+const BLOCK: usize = 64;
+/// Column length, with room for the padding of a last short vector.
+const SLOTS: usize = BLOCK + MAX_LANES;
+
+// Candidate columns: separation, body A (axis, a^2, b^2), body B, warm start, the motion for
+// contact dissipation (v_i, omega_i, image v_j, omega_j), then the solve: G^-1 r, lambda, mu,
+// rejected (1 or 0).
+const R: usize = 0;
+const UA: usize = 3;
+const A2A: usize = 6;
+const B2A: usize = 7;
+const UB: usize = 8;
+const A2B: usize = 11;
+const B2B: usize = 12;
+const GUESS: usize = 13;
+const VI: usize = 14;
+const WI: usize = 17;
+const VJ: usize = 20;
+const WJ: usize = 23;
+const INPUTS: usize = 26;
+const Y: usize = 26;
+const LAMBDA: usize = 29;
+const MU: usize = 30;
+const REJECTED: usize = 31;
+const COLUMNS: usize = 32;
+/// What the assembly needs of a contact besides its motion.
+const PACKED: [usize; 13] =
+    [R, R + 1, R + 2, UA, UA + 1, UA + 2, A2A, B2A, Y, Y + 1, Y + 2, LAMBDA, MU];
+
+// Contact columns (packed): f_i, tau_i, tau_j, the elastic force f_A, the dissipative force,
+// energy.
+const FI: usize = 0;
+const TI: usize = 3;
+const TJ: usize = 6;
+const FA: usize = 9;
+const FD: usize = 12;
+const ENERGY: usize = 15;
+const OUTPUTS: usize = 16;
+
+#[derive(Clone, Debug)]
+struct Columns {
+    n: usize,
+    idx: [usize; SLOTS],
+    image: [i32; SLOTS],
+    col: [[Real; SLOTS]; COLUMNS],
+    out: [[Real; SLOTS]; OUTPUTS],
+}
+
+/// The scratch of the pair pipeline (about 28 KB), reused from call to call.
+#[derive(Clone, Debug)]
+pub struct Pipeline(Box<Columns>);
+
+impl Default for Pipeline {
+    fn default() -> Self {
+        Pipeline(Box::new(Columns {
+            n: 0,
+            idx: [0; SLOTS],
+            image: [0; SLOTS],
+            col: [[0.0; SLOTS]; COLUMNS],
+            out: [[0.0; SLOTS]; OUTPUTS],
+        }))
+    }
+}
+
+impl Columns {
+    #[inline(always)]
+    fn put3(&mut self, q: usize, p: usize, v: &Vec3) {
+        (self.col[q][p], self.col[q + 1][p], self.col[q + 2][p]) = (v.x, v.y, v.z);
+    }
+    #[inline(always)]
+    fn get3(c: &[[Real; SLOTS]], q: usize, p: usize) -> Vec3 {
+        Vec3::new(c[q][p], c[q + 1][p], c[q + 2][p])
+    }
+}
+
+impl Pipeline {
+    /// Runs every entry of `pairs` through the stages of the module doc with lane type `L`,
+    /// updating its `lambda` and `mu` as [`crate::force::pair_force`] does, and calls
+    /// `emit(index, i, j, force)` for each entry that overlaps, in list order. `frames` are the
+    /// particles' spheroid frames.
+    pub fn run<L: Lane>(
+        &mut self,
+        frames: &[SpheroidFrame],
+        sys: &System,
+        state: &State,
+        pairs: &mut [PairEntry],
+        mut emit: impl FnMut(usize, u32, u32, &PairForce),
+    ) {
+        assert!(L::LANES <= MAX_LANES, "{} has too many lanes", L::NAME);
+        let c = &mut *self.0;
+        c.n = 0;
+        let pos = &state.pos;
+        let bound = |i: u32| {
+            let f = &frames[i as usize];
+            f.a2.max(f.b2)
+        };
+        let len = pairs.len();
+        let mut base = 0;
+        while base < len {
+            let m = (len - base).min(L::LANES);
+            let at = |k: usize| pairs[base + k.min(m - 1)];
+            let d = Vec3L::<L>::from_fn(|k| {
+                let e = at(k);
+                pos[e.j as usize] - pos[e.i as usize]
+            });
+            let (r, image) = sys.boxx.minimum_image_lanes(&d);
+            let apart = kernel::bounding_spheres_apart(
+                &r,
+                L::from_fn(|k| bound(at(k).i)),
+                L::from_fn(|k| bound(at(k).j)),
+            );
+            for k in 0..m {
+                if apart.test(k) {
+                    pairs[base + k].mu = Real::INFINITY;
+                    continue;
+                }
+                let p = c.n;
+                (c.idx[p], c.image[p]) = (base + k, image.extract(k) as i32);
+                c.put3(R, p, &r.extract(k));
+                c.n += 1;
+                if c.n == BLOCK {
+                    c.solve::<L>(frames, sys, state, pairs, &mut emit);
+                }
+            }
+            base += L::LANES;
+        }
+        if c.n > 0 {
+            c.solve::<L>(frames, sys, state, pairs, &mut emit);
+        }
+    }
+}
+
+impl Columns {
+    /// Stages 2 to 5 for the `n` candidates of the block.
+    #[inline(never)]
+    fn solve<L: Lane>(
+        &mut self,
+        frames: &[SpheroidFrame],
+        sys: &System,
+        state: &State,
+        pairs: &mut [PairEntry],
+        emit: &mut impl FnMut(usize, u32, u32, &PairForce),
+    ) {
+        let n = self.n;
+        let model = &sys.model;
+        let cd = model.dissipation == Dissipation::Contact && model.k_d != 0.0;
+        // Stage 2: gather.
+        for p in 0..n {
+            let e = &pairs[self.idx[p]];
+            let (i, j) = (e.i as usize, e.j as usize);
+            let (fi, fj) = (&frames[i], &frames[j]);
+            self.put3(UA, p, &fi.axis);
+            self.put3(UB, p, &fj.axis);
+            (self.col[A2A][p], self.col[B2A][p]) = (fi.a2, fi.b2);
+            (self.col[A2B][p], self.col[B2B][p]) = (fj.a2, fj.b2);
+            self.col[GUESS][p] = e.lambda;
+            if cd {
+                let (v, w) = (&state.vel, &state.omega);
+                self.put3(VI, p, &v[i]);
+                self.put3(WI, p, &w[i]);
+                self.put3(VJ, p, &sys.boxx.image_velocity(&v[j], self.image[p]));
+                self.put3(WJ, p, &w[j]);
+            }
+        }
+        for col in self.col[..INPUTS].iter_mut() {
+            let last = col[n - 1];
+            col[n..n + L::LANES].fill(last);
+        }
+        // Stage 3: solve and pack.
+        let one = L::splat(1.0);
+        for base in (0..n).step_by(L::LANES) {
+            let col = &mut self.col;
+            let ld = |q: usize| L::read(&col[q][base..]);
+            let ld3 = |q: usize| Vec3L::new(ld(q), ld(q + 1), ld(q + 2));
+            let r = ld3(R);
+            let a = SpheroidL { axis: ld3(UA), a2: ld(A2A), b2: ld(B2A) };
+            let b = SpheroidL { axis: ld3(UB), a2: ld(A2B), b2: ld(B2B) };
+            match kernel::solve_spheroids(&r, &a, &b, ld(GUESS), true) {
+                Err(keep) => {
+                    keep.write(&mut col[LAMBDA][base..]);
+                    one.write(&mut col[REJECTED][base..]);
+                }
+                Ok(s) => {
+                    let mu = kernel::rescaling_factor(&r, s.lambda, &s.y);
+                    s.lambda.write(&mut col[LAMBDA][base..]);
+                    mu.write(&mut col[MU][base..]);
+                    L::select(s.rejected, one, L::splat(0.0)).write(&mut col[REJECTED][base..]);
+                    s.y.x.write(&mut col[Y][base..]);
+                    s.y.y.write(&mut col[Y + 1][base..]);
+                    s.y.z.write(&mut col[Y + 2][base..]);
+                }
+            }
+        }
+        // Pack the contacts to the front of the columns, in order (slot `c <= p`, so the copy
+        // never overwrites a later contact).
+        let mut nc = 0;
+        for p in 0..n {
+            let e = &mut pairs[self.idx[p]];
+            e.lambda = self.col[LAMBDA][p];
+            if self.col[REJECTED][p] != 0.0 {
+                e.mu = Real::INFINITY;
+                continue;
+            }
+            e.mu = self.col[MU][p];
+            // As `pair_force`: `mu >= 1` is no contact (a NaN `mu` is emitted).
+            if e.mu >= 1.0 {
+                continue;
+            }
+            if nc != p {
+                self.idx[nc] = self.idx[p];
+                for q in PACKED {
+                    self.col[q][nc] = self.col[q][p];
+                }
+                if cd {
+                    for q in VI..WJ + 3 {
+                        self.col[q][nc] = self.col[q][p];
+                    }
+                }
+            }
+            nc += 1;
+        }
+        if nc == 0 {
+            self.n = 0;
+            return;
+        }
+        for col in self.col.iter_mut() {
+            let last = col[nc - 1];
+            col[nc..nc + L::LANES].fill(last);
+        }
+        // Stage 4: assemble the contacts, `L::LANES` at a time (a short last vector repeats
+        // the last contact).
+        let k_e = L::splat(model.k_e);
+        let k_d = L::splat(model.k_d);
+        for base in (0..nc).step_by(L::LANES) {
+            let col = &self.col;
+            let ld = |q: usize| L::read(&col[q][base..]);
+            let ld3 = |q: usize| Vec3L::new(ld(q), ld(q + 1), ld(q + 2));
+            let (r, y, lambda) = (ld3(R), ld3(Y), ld(LAMBDA));
+            let a = SpheroidL { axis: ld3(UA), a2: ld(A2A), b2: ld(B2A) };
+            let lever_a = a.apply_inverse_belonging(&y).scale(L::splat(1.0) - lambda);
+            let c = kernel::assemble_with_mu(&r, lambda, ld(MU), &y, lever_a, k_e);
+            let motion;
+            let dissipation = if cd {
+                motion = MotionL { v_i: ld3(VI), omega_i: ld3(WI), v_j: ld3(VJ), omega_j: ld3(WJ) };
+                Some((&motion, k_d))
+            } else {
+                None
+            };
+            let t = kernel::pair_terms(&c, dissipation);
+            let f_dis = t.f_dis.unwrap_or_else(Vec3L::zeros);
+            let out = &mut self.out;
+            for (q, v) in [(FI, &t.f_i), (TI, &t.tau_i), (TJ, &t.tau_j), (FA, &c.f_a), (FD, &f_dis)]
+            {
+                v.x.write(&mut out[q][base..]);
+                v.y.write(&mut out[q + 1][base..]);
+                v.z.write(&mut out[q + 2][base..]);
+            }
+            c.energy.write(&mut out[ENERGY][base..]);
+        }
+        // Stage 5: emit in list order.
+        let (col, out) = (&self.col, &self.out);
+        let get = |c: &[[Real; SLOTS]], q: usize, at: usize| Columns::get3(c, q, at);
+        for (c, &idx) in self.idx[..nc].iter().enumerate() {
+            let e = &pairs[idx];
+            let force = PairForce {
+                f_i: get(out, FI, c),
+                tau_i: get(out, TI, c),
+                tau_j: get(out, TJ, c),
+                r: get(col, R, c),
+                f_el: get(out, FA, c),
+                f_dis: if cd { get(out, FD, c) } else { Vec3::zeros() },
+                energy: out[ENERGY][c],
+                mu: col[MU][c],
+            };
+            emit(idx, e.i, e.j, &force);
+        }
+        self.n = 0;
+    }
+}
