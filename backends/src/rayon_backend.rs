@@ -122,6 +122,18 @@ impl RayonBackend {
         self.pool.0.current_num_threads()
     }
 
+    /// Whether loops over `n` particles go parallel: from [`PARALLEL_MIN_PARTICLES`], and only
+    /// with more than one thread (a one-thread pool runs the serial code on the calling thread,
+    /// with no hop to the pool and no per-pair buffer).
+    pub(crate) fn parallel(&self, n: usize) -> bool {
+        n >= PARALLEL_MIN_PARTICLES && self.threads() > 1
+    }
+
+    /// Whether a pass over `pairs` listed pairs goes parallel (see [`RayonBackend::parallel`]).
+    pub(crate) fn parallel_pairs(&self, pairs: usize) -> bool {
+        pairs >= PARALLEL_MIN_PAIRS && self.threads() > 1
+    }
+
     /// The pool (shared with the `rayon-simd` backend).
     pub(crate) fn pool(&self) -> &rayon::ThreadPool {
         &self.pool.0
@@ -210,7 +222,7 @@ impl ForceBackend for RayonBackend {
         list: &mut NeighborList,
         out: &mut ForceOutput,
     ) -> ForceTotals {
-        if list.pairs().len() < PARALLEL_MIN_PAIRS {
+        if !self.parallel_pairs(list.pairs().len()) {
             return self.serial.compute(sys, state, list, out);
         }
         let spheroids = sys.species.all_spheroids();
@@ -240,7 +252,7 @@ impl ForceBackend for RayonBackend {
     }
 
     fn split(&self, n: usize) -> usize {
-        if n < PARALLEL_MIN_PARTICLES { 1 } else { 4 * self.threads() }
+        if self.parallel(n) { 4 * self.threads() } else { 1 }
     }
 
     fn run_tasks(&self, tasks: &mut [Task<'_>]) {
@@ -253,7 +265,7 @@ impl ForceBackend for RayonBackend {
 
     fn needs_rebuild(&self, list: &NeighborList, state: &State, boxx: &LeesEdwards) -> bool {
         let n = state.len();
-        if n < PARALLEL_MIN_PARTICLES || list.particles() != n {
+        if !self.parallel(n) || list.particles() != n {
             return list.needs_rebuild(state, boxx);
         }
         const CHUNK: usize = 1024;
@@ -269,7 +281,7 @@ impl ForceBackend for RayonBackend {
     }
 
     fn entry(&self, n: usize) -> Option<Arc<dyn Entry>> {
-        (n >= PARALLEL_MIN_PARTICLES).then(|| self.pool.clone() as Arc<dyn Entry>)
+        self.parallel(n).then(|| self.pool.clone() as Arc<dyn Entry>)
     }
 
     fn rebuild_list(
@@ -280,7 +292,7 @@ impl ForceBackend for RayonBackend {
         boxx: &LeesEdwards,
     ) {
         let n = state.len();
-        if n < PARALLEL_MIN_PARTICLES {
+        if !self.parallel(n) {
             list.build(state, table, boxx);
             return;
         }

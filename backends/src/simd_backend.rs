@@ -137,7 +137,8 @@ impl<L: Lane + Send> ForceBackend for SimdBackend<L> {
 /// ordered per-particle gather of the rayon backend (each particle's contributions in
 /// increasing pair index) and the block totals in block order.
 /// Bit-identical to `simd`, hence to `serial`, for every thread count. Below
-/// [`crate::rayon_backend::PARALLEL_MIN_PAIRS`] pairs it runs [`simd_pairs`] inline.
+/// [`crate::rayon_backend::PARALLEL_MIN_PAIRS`] pairs, or on a one-thread pool, it runs
+/// [`simd_pairs`] inline.
 #[derive(Debug)]
 pub struct RayonSimdBackend {
     rayon: crate::RayonBackend,
@@ -181,7 +182,7 @@ impl ForceBackend for RayonSimdBackend {
             // Triaxial species: the rayon backend's general path.
             return self.rayon.compute(sys, state, list, out);
         }
-        if list.pairs().len() < crate::rayon_backend::PARALLEL_MIN_PAIRS {
+        if !self.rayon.parallel_pairs(list.pairs().len()) {
             out.reset(state.len());
             self.spheroids.prepare(&sys.species, state);
             let pairs = list.pairs_mut();
