@@ -1,6 +1,9 @@
 //! `spherojam bench`: the engine workloads of the criterion benches without criterion, as a
 //! table of backend x N with particle-steps per second, listed pairs and contacts per
-//! particle and resident memory, for choosing a backend on an HPC node.
+//! particle and resident memory, for choosing a backend on an HPC node; and a second table of
+//! what a step does: the pair pipeline's counters on the state (prefilter survivors, contacts,
+//! evaluations per candidate and per vector, idle lanes), list rebuilds per 1000 steps, and
+//! the time of a step split into force evaluation, list upkeep and the integrator.
 //!
 //! States are the cached sheared steady states of `spherojam-benches` (prolate, alpha = 1.3,
 //! phi = 0.66, CD, gamma_dot = 1e-4), generated on first use under `target/bench-states/`.
@@ -8,6 +11,11 @@
 use crate::error::CliError;
 use serde_json::json;
 use spherojam_backends::BackendKind;
+use spherojam_backends::simd_backend::SimdLane;
+use spherojam_core::contact::lane::Lane;
+use spherojam_core::force::{Frames, SpheroidFrames};
+use spherojam_core::pipeline::{Pipeline, PipelineStats};
+use spherojam_core::simulation::Simulation;
 use spherojam_benches::{Packing, bench_simulation};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -120,6 +128,7 @@ pub fn run(a: &BenchArgs) -> Result<(), CliError> {
         "backend", "N", "particle-steps/s", "steps", "pairs/N", "contacts/N", "RSS [MiB]"
     );
     let mut rows = Vec::new();
+    let mut stages = Vec::new();
     for &n in &ns {
         for &kind in &kinds {
             let mut sim = if a.fresh {
@@ -130,13 +139,15 @@ pub fn run(a: &BenchArgs) -> Result<(), CliError> {
             for _ in 0..3 {
                 sim.step().map_err(|e| CliError::Input(e.to_string()))?;
             }
-            let start = Instant::now();
+            let (start, builds) = (Instant::now(), sim.list.builds());
             let mut steps = 0u64;
             while start.elapsed().as_secs_f64() < a.seconds || steps < 5 {
                 sim.step().map_err(|e| CliError::Input(e.to_string()))?;
                 steps += 1;
             }
             let rate = (steps as f64 * n as f64) / start.elapsed().as_secs_f64();
+            let rebuilds = 1000.0 * (sim.list.builds() - builds) as f64 / steps as f64;
+            stages.push(Stages::measure(&mut sim, kind.name(), n as f64 / rate, rebuilds));
             let pairs = sim.list.pairs().len() as f64 / n as f64;
             let contacts =
                 sim.list.pairs().iter().filter(|e| e.in_contact()).count() as f64 / n as f64;
@@ -156,10 +167,134 @@ pub fn run(a: &BenchArgs) -> Result<(), CliError> {
     }
     let peak = memory_kib("VmHWM:").map(|k| k as f64 / 1024.0).unwrap_or(f64::NAN);
     println!("peak resident memory of the whole run: {peak:.1} MiB");
+    println!(
+        "\nper step ({} lanes): pipeline counters on the bench state, rebuilds, times [us]",
+        SimdLane::LANES
+    );
+    println!(
+        "{:<12} {:>7} {:>7} {:>7} {:>8} {:>8} {:>7} {:>7} {:>9} {:>9} {:>8} {:>8}",
+        "backend",
+        "N",
+        "cand/N",
+        "cont/N",
+        "ev/cand",
+        "ev/vec",
+        "idle-s",
+        "idle-a",
+        "reb/1000",
+        "force",
+        "list",
+        "integr."
+    );
+    for s in &stages {
+        s.print();
+    }
     if let Some(p) = &a.json {
-        let v = json!({"instruction_set": crate::run::instruction_set(), "packing": packing.name(), "threads": a.threads, "rows": rows, "peak_rss_mib": peak});
+        let stages: Vec<_> = stages.iter().map(Stages::json).collect();
+        let v = json!({"instruction_set": crate::run::instruction_set(), "packing": packing.name(), "threads": a.threads, "rows": rows, "stages": stages, "peak_rss_mib": peak});
         std::fs::write(p, serde_json::to_string_pretty(&v).expect("json") + "\n")
             .map_err(|source| CliError::Write { path: p.clone(), source })?;
     }
     Ok(())
+}
+
+/// The second table of `spherojam bench`: what one step of a bench state does.
+struct Stages {
+    backend: &'static str,
+    n: usize,
+    stats: Option<PipelineStats>,
+    rebuilds_per_1000: f64,
+    /// Seconds per step: force evaluation, list upkeep (a build times the builds per step),
+    /// and the rest (the integrator's loops), from the measured step time.
+    force: f64,
+    list: f64,
+    integrator: f64,
+}
+
+impl Stages {
+    /// Measures `sim` after its timed steps, whose time per step was `step` seconds.
+    fn measure(sim: &mut Simulation, backend: &'static str, step: f64, rebuilds: f64) -> Self {
+        let n = sim.state.len();
+        // The pipeline's counters on this state, with the SIMD lanes of this build.
+        let stats = sim.sys.species.all_spheroids().then(|| {
+            let mut frames = SpheroidFrames::default();
+            frames.prepare(&sim.sys.species, &sim.state);
+            let mut pipeline = Pipeline::default();
+            pipeline.count();
+            let mut pairs = sim.list.pairs().to_vec();
+            pipeline.run::<SimdLane>(&frames.0, &sim.sys, &sim.state, &mut pairs, |_, _, _, _| {});
+            pipeline.stats().expect("counting")
+        });
+        // Force evaluations and list builds where the steps run (their median of five).
+        let median = |sim: &mut Simulation, f: fn(&mut Simulation)| {
+            let mut t: Vec<f64> = (0..5)
+                .map(|_| {
+                    sim.on_entry(|s| {
+                        let start = Instant::now();
+                        f(s);
+                        start.elapsed().as_secs_f64()
+                    })
+                })
+                .collect();
+            t.sort_by(f64::total_cmp);
+            t[2]
+        };
+        let force = median(sim, |s| {
+            s.invalidate_forces();
+            let _ = s.forces();
+        });
+        let list = median(sim, |s| s.rebuild_list()) * rebuilds / 1000.0;
+        let integrator = (step - force - list).max(0.0);
+        Stages { backend, n, stats, rebuilds_per_1000: rebuilds, force, list, integrator }
+    }
+
+    fn per_particle(&self, x: u64) -> f64 {
+        x as f64 / self.n as f64
+    }
+
+    fn print(&self) {
+        let us = |t: f64| t * 1e6;
+        let (cand, cont, ev, evv, idle_s, idle_a) = match &self.stats {
+            Some(s) => (
+                self.per_particle(s.candidates),
+                self.per_particle(s.contacts),
+                s.evaluations as f64 / s.candidates.max(1) as f64,
+                s.vector_evaluations as f64 / s.solve_vectors.max(1) as f64,
+                s.idle_solve(),
+                s.idle_assembly(),
+            ),
+            None => (f64::NAN, f64::NAN, f64::NAN, f64::NAN, f64::NAN, f64::NAN),
+        };
+        println!(
+            "{:<12} {:>7} {:>7.2} {:>7.2} {:>8.2} {:>8.2} {:>7.3} {:>7.3} {:>9.2} {:>9.1} {:>8.1} {:>8.1}",
+            self.backend,
+            self.n,
+            cand,
+            cont,
+            ev,
+            evv,
+            idle_s,
+            idle_a,
+            self.rebuilds_per_1000,
+            us(self.force),
+            us(self.list),
+            us(self.integrator)
+        );
+    }
+
+    fn json(&self) -> serde_json::Value {
+        let s = self.stats.unwrap_or_default();
+        json!({
+            "backend": self.backend, "n": self.n,
+            "listed_per_particle": self.per_particle(s.listed),
+            "candidates_per_particle": self.per_particle(s.candidates),
+            "contacts_per_particle": self.per_particle(s.contacts),
+            "evaluations_per_candidate": s.evaluations as f64 / s.candidates.max(1) as f64,
+            "evaluations_per_vector": s.vector_evaluations as f64 / s.solve_vectors.max(1) as f64,
+            "idle_lanes_solve": s.idle_solve(), "idle_lanes_assembly": s.idle_assembly(),
+            "lanes": s.lanes, "rebuilds_per_1000_steps": self.rebuilds_per_1000,
+            "force_s_per_step": self.force, "list_s_per_step": self.list,
+            "integrator_s_per_step": self.integrator,
+        })
+    }
 }

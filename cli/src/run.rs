@@ -197,7 +197,7 @@ pub fn run(protocol: Protocol, args: &RunArgs) -> Result<(), CliError> {
             (res, dir, None)
         }
     };
-    execute(&res, &dir, resume, args.quiet)
+    execute(&res, &dir, resume, args.quiet, 0)
 }
 
 /// The newest checkpoint of `dir`, checked against the configuration.
@@ -214,15 +214,17 @@ fn load_matching(res: &Resolved, dir: &Path) -> Result<Checkpoint, CliError> {
 
 /// Runs one point of a sweep in `res.out`: resumes it from its checkpoint if it has one, else
 /// starts it afresh (replacing partial files of a run killed before its first checkpoint).
-pub fn run_point(res: &Resolved, quiet: bool) -> Result<(), CliError> {
+/// `share`: the threads this run may use when its configuration says `threads = 0` (all
+/// cores), so that runs side by side do not oversubscribe the machine (0: all cores).
+pub fn run_point(res: &Resolved, quiet: bool, share: usize) -> Result<(), CliError> {
     let dir = &res.out;
     let has_ck = dir.join(checkpoint::LATEST).exists() || dir.join(checkpoint::PREVIOUS).exists();
     if has_ck && dir.join(RUN_TOML).exists() {
         let ck = load_matching(res, dir)?;
-        execute(res, dir, Some(ck), quiet)
+        execute(res, dir, Some(ck), quiet, share)
     } else {
         prepare_dir(dir, true)?;
-        execute(res, dir, None, quiet)
+        execute(res, dir, None, quiet, share)
     }
 }
 
@@ -274,8 +276,12 @@ fn execute(
     dir: &Path,
     resume: Option<Checkpoint>,
     quiet: bool,
+    share: usize,
 ) -> Result<(), CliError> {
     let c = &res.config;
+    // Threads change the speed only, never the results, so they are not part of run.toml's
+    // configuration when shared out by a sweep.
+    let threads = if c.threads == 0 { share } else { c.threads };
     let (sys, state) = sheared_mixture(&res.mixture, res.model, c.shear_rate, c.seed)
         .map_err(|e| CliError::Input(e.to_string()))?;
     let mut sim = Simulation::new(
@@ -287,7 +293,7 @@ fn execute(
         res.dynamics,
     )
     .map_err(|e| CliError::Input(e.to_string()))?;
-    let backend = choose_backend(&mut sim, &c.backend, c.threads, quiet);
+    let backend = choose_backend(&mut sim, &c.backend, threads, quiet);
     let config_toml = toml::to_string(&res.config).expect("config serialises");
     let ts_path: PathBuf = dir.join(TIMESERIES);
     let sn_path: PathBuf = dir.join(SNAPSHOTS);

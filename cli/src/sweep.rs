@@ -34,7 +34,8 @@ use std::sync::mpsc;
 pub struct SweepArgs {
     /// Sweep specification (TOML).
     pub spec: PathBuf,
-    /// Runs at once (local mode) [1].
+    /// Runs at once (local mode) [one per core; each run whose `threads` is 0 gets
+    /// cores / jobs threads].
     #[arg(long)]
     pub jobs: Option<usize>,
     /// Run only point K (0-based; `slurm` reads SLURM_ARRAY_TASK_ID).
@@ -256,7 +257,10 @@ impl Sweep {
                 }
             }
         }
-        Ok(Sweep { protocol, dir, points, jobs: spec.jobs.unwrap_or(1).max(1) })
+        // One run per core by default: one-thread runs side by side do more work per second
+        // than one multi-threaded run at a time (README, "Sweeps").
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        Ok(Sweep { protocol, dir, points, jobs: spec.jobs.unwrap_or(cores).max(1) })
     }
 
     /// Writes `manifest.csv` (atomically) with each point's parameters, directory and state.
@@ -305,10 +309,10 @@ impl Sweep {
 }
 
 /// Runs one point, recording a failure in its directory.
-fn run_one(p: &Point) -> Result<(), String> {
+fn run_one(p: &Point, share: usize) -> Result<(), String> {
     let err_file = p.dir.join("error.txt");
     let _ = std::fs::remove_file(&err_file);
-    match run_point(&p.res, true) {
+    match run_point(&p.res, true, share) {
         Ok(()) => Ok(()),
         Err(e) => {
             let msg = e.to_string();
@@ -379,9 +383,18 @@ pub fn run(args: &SweepArgs) -> Result<(), CliError> {
         if run_state(&p.dir) == "done" {
             return Ok(());
         }
-        return run_one(p).map_err(|e| CliError::Failed(format!("point {k}: {e}")));
+        // A SLURM task uses the CPUs allocated to it (all cores elsewhere).
+        let share = std::env::var("SLURM_CPUS_PER_TASK")
+            .ok()
+            .and_then(|s| s.trim().parse::<usize>().ok())
+            .unwrap_or(0);
+        return run_one(p, share).map_err(|e| CliError::Failed(format!("point {k}: {e}")));
     }
     let jobs = args.jobs.unwrap_or(sweep.jobs).max(1);
+    // Each of the `jobs` runs at once gets its share of the cores (runs with an explicit
+    // `threads` keep it).
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let share = (cores / jobs).max(1);
     let todo: Vec<usize> =
         sweep.points.iter().filter(|p| run_state(&p.dir) != "done").map(|p| p.index).collect();
     if !args.quiet {
@@ -409,7 +422,7 @@ pub fn run(args: &SweepArgs) -> Result<(), CliError> {
                     let k = next.fetch_add(1, Ordering::SeqCst);
                     let Some(&idx) = todo.get(k) else { break };
                     let _ = tx.send((idx, true, Ok(())));
-                    let r = run_one(&sweep.points[idx]);
+                    let r = run_one(&sweep.points[idx], share);
                     let _ = tx.send((idx, false, r));
                 }
             });

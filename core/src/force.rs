@@ -274,6 +274,7 @@ impl Frames for SpheroidFrames {
         // One lane: `Ok` is never rejected.
         kernel::contact_spheroids(&Vec3L::from_vec3(r), &a, &b, k_e, guess, true)
             .map(|c| Contact::from_lanes(&c))
+            .map_err(|r| r.lambda)
     }
 }
 

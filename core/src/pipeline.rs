@@ -71,6 +71,7 @@ const OUTPUTS: usize = 16;
 
 #[derive(Clone, Debug)]
 struct Columns {
+    stats: Option<PipelineStats>,
     n: usize,
     idx: [usize; SLOTS],
     image: [i32; SLOTS],
@@ -78,13 +79,59 @@ struct Columns {
     out: [[Real; SLOTS]; OUTPUTS],
 }
 
-/// The scratch of the pair pipeline (about 28 KB), reused from call to call.
+/// What the pipeline did, summed over the calls of [`Pipeline::run`] since counting was
+/// switched on ([`Pipeline::count`]); the counters of `spherojam bench`.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PipelineStats {
+    /// Listed pairs that entered the prefilter.
+    pub listed: u64,
+    /// Prefilter survivors (bounding spheres not apart): the candidates of the solve.
+    pub candidates: u64,
+    /// Candidates in contact (`mu < 1`).
+    pub contacts: u64,
+    /// Evaluations of `g`, summed over candidates.
+    pub evaluations: u64,
+    /// Evaluations per vector of the solve (the most of its lanes), summed over vectors.
+    pub vector_evaluations: u64,
+    /// Vectors of candidates solved.
+    pub solve_vectors: u64,
+    /// Vectors of contacts assembled.
+    pub assembly_vectors: u64,
+    /// Lanes per vector.
+    pub lanes: u64,
+}
+
+impl PipelineStats {
+    /// Fraction of lane evaluations in the solve that did no work (lanes waiting for the
+    /// slowest lane of their vector, and the padding of short vectors).
+    pub fn idle_solve(&self) -> f64 {
+        1.0 - self.evaluations as f64 / (self.lanes * self.vector_evaluations).max(1) as f64
+    }
+    /// Fraction of idle lanes in the assembly (the padding of the last vector of a block).
+    pub fn idle_assembly(&self) -> f64 {
+        1.0 - self.contacts as f64 / (self.lanes * self.assembly_vectors).max(1) as f64
+    }
+}
+
+/// The scratch of the pair pipeline (about 28 KB), reused from call to call, and its counters.
 #[derive(Clone, Debug)]
 pub struct Pipeline(Box<Columns>);
+
+impl Pipeline {
+    /// Switches the counters on (they cost a few operations per vector) and resets them.
+    pub fn count(&mut self) {
+        self.0.stats = Some(PipelineStats::default());
+    }
+    /// The counters (`None` unless switched on).
+    pub fn stats(&self) -> Option<PipelineStats> {
+        self.0.stats
+    }
+}
 
 impl Default for Pipeline {
     fn default() -> Self {
         Pipeline(Box::new(Columns {
+            stats: None,
             n: 0,
             idx: [0; SLOTS],
             image: [0; SLOTS],
@@ -121,6 +168,9 @@ impl Pipeline {
         assert!(L::LANES <= MAX_LANES, "{} has too many lanes", L::NAME);
         let c = &mut *self.0;
         c.n = 0;
+        if let Some(st) = &mut c.stats {
+            (st.listed, st.lanes) = (st.listed + pairs.len() as u64, L::LANES as u64);
+        }
         let pos = &state.pos;
         let bound = |i: u32| {
             let f = &frames[i as usize];
@@ -207,9 +257,17 @@ impl Columns {
             let r = ld3(R);
             let a = SpheroidL { axis: ld3(UA), a2: ld(A2A), b2: ld(B2A) };
             let b = SpheroidL { axis: ld3(UB), a2: ld(A2B), b2: ld(B2B) };
-            match kernel::solve_spheroids(&r, &a, &b, ld(GUESS), true) {
-                Err(keep) => {
-                    keep.write(&mut col[LAMBDA][base..]);
+            let solved = kernel::solve_spheroids(&r, &a, &b, ld(GUESS), true);
+            if let Some(st) = &mut self.stats {
+                let e = solved.as_ref().map_or_else(|x| x.evaluations, |s| s.iterations);
+                let lane = |k: usize| e.extract(k) as u64;
+                st.evaluations += (0..L::LANES.min(n - base)).map(lane).sum::<u64>();
+                st.vector_evaluations += (0..L::LANES).map(lane).max().unwrap_or(0);
+                st.solve_vectors += 1;
+            }
+            match solved {
+                Err(rejected) => {
+                    rejected.lambda.write(&mut col[LAMBDA][base..]);
                     one.write(&mut col[REJECTED][base..]);
                 }
                 Ok(s) => {
@@ -250,6 +308,11 @@ impl Columns {
                 }
             }
             nc += 1;
+        }
+        if let Some(st) = &mut self.stats {
+            st.candidates += n as u64;
+            st.contacts += nc as u64;
+            st.assembly_vectors += nc.div_ceil(L::LANES) as u64;
         }
         if nc == 0 {
             self.n = 0;

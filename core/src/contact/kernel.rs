@@ -356,6 +356,16 @@ pub fn bounding_spheres_apart<L: Lane>(r: &Vec3L<L>, a2: L, b2: L) -> L::Mask {
     t.ge(L::splat(0.0)) & (t * t).ge(L::splat(4.0) * a2 * b2)
 }
 
+/// Every lane rejected: the `lambda` each keeps ([`solve_spheroids`]) and the evaluations it
+/// took.
+#[derive(Clone, Copy, Debug)]
+pub struct Rejected<L> {
+    /// The warm start to keep.
+    pub lambda: L,
+    /// Evaluations of `g` (an integer).
+    pub evaluations: L,
+}
+
 /// A converged solve per lane.
 #[derive(Clone, Copy, Debug)]
 pub struct SolutionL<L: Lane> {
@@ -374,8 +384,8 @@ pub struct SolutionL<L: Lane> {
 /// `reject_separated`, lanes whose bounding spheres are apart or whose `F` reaches 1 are
 /// rejected. A rejected lane's `lambda` is the warm start to keep for the pair: the guess
 /// where the bounding spheres are apart, else the iterate at which `F` reached 1 (so a pair
-/// that stays separated does not pay the cold start again). `Err` (those lambdas) when every
-/// lane is rejected.
+/// that stays separated does not pay the cold start again). `Err` when every lane is
+/// rejected.
 #[inline(always)]
 pub fn solve_spheroids<L: Lane>(
     r: &Vec3L<L>,
@@ -383,14 +393,14 @@ pub fn solve_spheroids<L: Lane>(
     b: &SpheroidL<L>,
     guess: L,
     reject_separated: bool,
-) -> Result<SolutionL<L>, L> {
+) -> Result<SolutionL<L>, Rejected<L>> {
     let apart = if reject_separated {
         bounding_spheres_apart(r, a.bounding_radius_squared(), b.bounding_radius_squared())
     } else {
         L::Mask::from_bool(false)
     };
     if apart.all() {
-        return Err(guess);
+        return Err(Rejected { lambda: guess, evaluations: L::splat(0.0) });
     }
     let inv = Invariants::new(r, a, b);
     let cold = guess.is_nan();
@@ -406,7 +416,7 @@ pub fn solve_spheroids<L: Lane>(
     let m = maximise(&inv, x0, apart, reject_separated);
     let lambda = L::select(apart, guess, m.lambda);
     if m.rejected.all() {
-        return Err(lambda);
+        return Err(Rejected { lambda, evaluations: m.evaluations });
     }
     Ok(SolutionL {
         lambda,
@@ -505,8 +515,8 @@ pub fn assemble_with_mu<L: Lane>(
 }
 
 /// Contact of two spheroids per lane; `r = r_B - r_A`, `guess` NaN for a cold start. Rejected
-/// lanes carry the `lambda` to keep ([`solve_spheroids`]); `Err` (those lambdas) only with
-/// `reject_separated` when every lane is rejected.
+/// lanes carry the `lambda` to keep ([`solve_spheroids`]); `Err` only with `reject_separated`
+/// when every lane is rejected.
 #[inline(always)]
 pub fn contact_spheroids<L: Lane>(
     r: &Vec3L<L>,
@@ -515,7 +525,7 @@ pub fn contact_spheroids<L: Lane>(
     k_e: L,
     guess: L,
     reject_separated: bool,
-) -> Result<ContactL<L>, L> {
+) -> Result<ContactL<L>, Rejected<L>> {
     let sol = solve_spheroids(r, a, b, guess, reject_separated)?;
     let lever_a = a.apply_inverse_belonging(&sol.y).scale(L::splat(1.0) - sol.lambda);
     Ok(assemble(r, sol.lambda, &sol.y, lever_a, k_e, sol.iterations, sol.rejected))
