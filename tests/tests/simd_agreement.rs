@@ -152,11 +152,11 @@ fn check_kernel<L: Lane>(cases: &[KernelCase], reject: bool, rep: &mut Report) {
                         guess.extract(k),
                         reject,
                     ) {
-                        Err(l) => l,
+                        Err(r) => r.lambda,
                         Ok(c) => panic!("scalar kernel of {who} not rejected: {c:?}"),
                     };
                     let kept = match &got {
-                        Err(l) => l.extract(k),
+                        Err(r) => r.lambda.extract(k),
                         Ok(g) => g.lambda.extract(k),
                     };
                     assert!(
@@ -518,4 +518,47 @@ fn state_hash_after_100_steps_is_the_serial_hash() {
     assert!(builds >= 2, "the list must be rebuilt during the run ({builds} builds)");
     assert_eq!(run(BackendKind::Simd.make(1)).0, reference, "simd");
     assert_eq!(run(BackendKind::RayonSimd.make(2)).0, reference, "rayon-simd, 2 threads");
+}
+
+/// Contract of the pipeline's counters (`spherojam bench`): on a sheared state, `listed` is the
+/// list's length, `candidates` the pairs whose bounding spheres overlap (counted here
+/// independently), `contacts` the pairs left with `mu < 1`, every candidate takes at least one
+/// evaluation and no vector more than its slowest lane, for each lane width.
+#[test]
+fn pipeline_counters_count_what_happened() {
+    fn check<L: Lane>(sim: &Simulation) {
+        let mut frames = SpheroidFrames::default();
+        frames.prepare(&sim.sys.species, &sim.state);
+        let mut pipeline = Pipeline::default();
+        assert!(pipeline.stats().is_none(), "counting is off by default");
+        pipeline.count();
+        let mut pairs = sim.list.pairs().to_vec();
+        let mut emitted = 0u64;
+        pipeline.run::<L>(&frames.0, &sim.sys, &sim.state, &mut pairs, |_, _, _, _| emitted += 1);
+        let s = pipeline.stats().unwrap();
+        let f = &frames.0;
+        let candidates = pairs
+            .iter()
+            .filter(|e| {
+                let (i, j) = (e.i as usize, e.j as usize);
+                let (r, _) = sim.sys.boxx.minimum_image(&(sim.state.pos[j] - sim.state.pos[i]));
+                let t = r.norm_squared() - f[i].a2.max(f[i].b2) - f[j].a2.max(f[j].b2);
+                !(t >= 0.0 && t * t >= 4.0 * f[i].a2.max(f[i].b2) * f[j].a2.max(f[j].b2))
+            })
+            .count() as u64;
+        let name = L::NAME;
+        assert_eq!(s.listed, pairs.len() as u64, "{name}");
+        assert_eq!(s.candidates, candidates, "{name}");
+        assert_eq!(s.contacts, pairs.iter().filter(|e| e.in_contact()).count() as u64, "{name}");
+        assert_eq!(s.contacts, emitted, "{name}");
+        assert!(s.evaluations >= s.candidates, "{name}: {s:?}");
+        assert!(s.vector_evaluations * s.lanes >= s.evaluations, "{name}: {s:?}");
+        assert_eq!(s.lanes, L::LANES as u64);
+        assert!((0.0..1.0).contains(&s.idle_solve()), "{name}: {s:?}");
+        assert!((0.0..1.0).contains(&s.idle_assembly()), "{name}: {s:?}");
+    }
+    let sim = bench_simulation(Packing::Prolate, 1024, BackendKind::Serial, 0);
+    check::<f64>(&sim);
+    check::<f64x4>(&sim);
+    check::<f64x8>(&sim);
 }
