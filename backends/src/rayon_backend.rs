@@ -9,7 +9,7 @@
 use rayon::prelude::*;
 use spherojam_core::force::{
     EllipsoidFrames, Entry, ForceBackend, ForceOutput, ForceTotals, Frames, PairForce,
-    SerialBackend, SpheroidFrames, System, TOTALS_BLOCK, Task, pair_force,
+    SerialBackend, SpheroidFrames, System, TOTALS_BLOCK, Task, Totals, pair_force,
 };
 use spherojam_core::lees_edwards::LeesEdwards;
 use spherojam_core::math::Vec3;
@@ -148,6 +148,7 @@ fn parallel_pairs<F: Frames + Sync>(
     results: &mut Vec<Option<Gather>>,
     inc: &Incidence,
     out: &mut ForceOutput,
+    which: Totals,
 ) -> ForceTotals {
     // Every slot is overwritten below, so the buffer is not cleared.
     results.resize(pairs.len(), None);
@@ -158,7 +159,7 @@ fn parallel_pairs<F: Frames + Sync>(
             let mut t = ForceTotals::default();
             for (e, r) in es.iter_mut().zip(rs) {
                 *r = pair_force(frames, sys, state, e).map(|p| {
-                    t.add(&p, e.i, e.j);
+                    t.add(&p, e.i, e.j, which);
                     Gather::from(&p)
                 });
             }
@@ -221,9 +222,10 @@ impl ForceBackend for RayonBackend {
         state: &State,
         list: &mut NeighborList,
         out: &mut ForceOutput,
+        which: Totals,
     ) -> ForceTotals {
         if !self.parallel_pairs(list.pairs().len()) {
-            return self.serial.compute(sys, state, list, out);
+            return self.serial.compute(sys, state, list, out, which);
         }
         let spheroids = sys.species.all_spheroids();
         self.incidence.update(list, state.len());
@@ -237,7 +239,7 @@ impl ForceBackend for RayonBackend {
                         q.axis_x(),
                     )
                 }));
-                parallel_pairs(&*sf, sys, state, list.pairs_mut(), results, incidence, out)
+                parallel_pairs(&*sf, sys, state, list.pairs_mut(), results, incidence, out, which)
             } else {
                 ef.0.clear();
                 ef.0.par_extend(state.quat.par_iter().zip(&state.species).map(|(q, &s)| {
@@ -246,7 +248,7 @@ impl ForceBackend for RayonBackend {
                         &q.to_matrix(),
                     )
                 }));
-                parallel_pairs(&*ef, sys, state, list.pairs_mut(), results, incidence, out)
+                parallel_pairs(&*ef, sys, state, list.pairs_mut(), results, incidence, out, which)
             }
         })
     }

@@ -12,7 +12,7 @@ use spherojam_core::contact::SpheroidFrame;
 use spherojam_core::contact::lane::Lane;
 use spherojam_core::force::{
     BlockedTotals, EllipsoidFrames, Entry, ForceBackend, ForceOutput, ForceTotals, Frames,
-    SpheroidFrames, System, TOTALS_BLOCK, Task, serial_pairs,
+    SpheroidFrames, System, TOTALS_BLOCK, Task, Totals, serial_pairs,
 };
 use spherojam_core::lees_edwards::LeesEdwards;
 use spherojam_core::neighbor::{NeighborList, PairEntry};
@@ -73,8 +73,9 @@ pub fn simd_pairs<L: Lane>(
     state: &State,
     pairs: &mut [PairEntry],
     out: &mut ForceOutput,
+    which: Totals,
 ) -> ForceTotals {
-    let mut totals = BlockedTotals::default();
+    let mut totals = BlockedTotals::new(which);
     pipeline.run::<L>(&frames.0, sys, state, pairs, |k, ei, ej, p| {
         let (i, j) = (ei as usize, ej as usize);
         out.force[i] += p.f_i;
@@ -120,14 +121,16 @@ impl<L: Lane + Send> ForceBackend for SimdBackend<L> {
         state: &State,
         list: &mut NeighborList,
         out: &mut ForceOutput,
+        which: Totals,
     ) -> ForceTotals {
         out.reset(state.len());
+        let pairs = list.pairs_mut();
         if sys.species.all_spheroids() {
             self.spheroids.prepare(&sys.species, state);
-            simd_pairs::<L>(&mut self.pipeline, &self.spheroids, sys, state, list.pairs_mut(), out)
+            simd_pairs::<L>(&mut self.pipeline, &self.spheroids, sys, state, pairs, out, which)
         } else {
             self.ellipsoids.prepare(&sys.species, state);
-            serial_pairs(&self.ellipsoids, sys, state, list.pairs_mut(), out)
+            serial_pairs(&self.ellipsoids, sys, state, pairs, out, which)
         }
     }
 }
@@ -177,23 +180,18 @@ impl ForceBackend for RayonSimdBackend {
         state: &State,
         list: &mut NeighborList,
         out: &mut ForceOutput,
+        which: Totals,
     ) -> ForceTotals {
         if !sys.species.all_spheroids() {
             // Triaxial species: the rayon backend's general path.
-            return self.rayon.compute(sys, state, list, out);
+            return self.rayon.compute(sys, state, list, out, which);
         }
         if !self.rayon.parallel_pairs(list.pairs().len()) {
             out.reset(state.len());
             self.spheroids.prepare(&sys.species, state);
             let pairs = list.pairs_mut();
-            return simd_pairs::<SimdLane>(
-                &mut self.pipeline,
-                &self.spheroids,
-                sys,
-                state,
-                pairs,
-                out,
-            );
+            let p = &mut self.pipeline;
+            return simd_pairs::<SimdLane>(p, &self.spheroids, sys, state, pairs, out, which);
         }
         self.incidence.update(list, state.len());
         let RayonSimdBackend { rayon, spheroids, results, incidence, .. } = self;
@@ -210,7 +208,7 @@ impl ForceBackend for RayonSimdBackend {
                     res.fill(None);
                     let mut t = ForceTotals::default();
                     pipeline.run::<SimdLane>(frames, sys, state, pairs, |idx, i, j, p| {
-                        t.add(p, i, j);
+                        t.add(p, i, j, which);
                         res[idx] = Some(Gather::from(p));
                     });
                     t

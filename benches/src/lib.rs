@@ -92,6 +92,10 @@ impl Packing {
     }
 }
 
+/// Steps between samples in the bench states' runs: the default `sample_every` of a run, so
+/// the force evaluations of the other steps sum only the overlap guard (as a run's do).
+pub const BENCH_SAMPLE_EVERY: u64 = 100;
+
 /// The benchmark shear rate.
 pub const BENCH_RATE: f64 = 1e-4;
 
@@ -174,6 +178,8 @@ pub fn bench_simulation(
         Dynamics::Inertial,
     )
     .expect("bench simulation");
+    // Observables read as often as a run with the default `sample_every` reads them.
+    sim.set_sampling(BENCH_SAMPLE_EVERY, u64::MAX);
     let _ = sim.forces();
     sim
 }

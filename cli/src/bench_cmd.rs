@@ -12,11 +12,11 @@ use crate::error::CliError;
 use serde_json::json;
 use spherojam_backends::BackendKind;
 use spherojam_backends::simd_backend::SimdLane;
+use spherojam_benches::{Packing, bench_simulation};
 use spherojam_core::contact::lane::Lane;
 use spherojam_core::force::{Frames, SpheroidFrames};
 use spherojam_core::pipeline::{Pipeline, PipelineStats};
 use spherojam_core::simulation::Simulation;
-use spherojam_benches::{Packing, bench_simulation};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -71,7 +71,7 @@ fn fresh_simulation(
         2017,
     )
     .map_err(|e| CliError::Input(e.to_string()))?;
-    spherojam_core::simulation::Simulation::new(
+    let mut sim = spherojam_core::simulation::Simulation::new(
         sys,
         state,
         NeighborList::new(DEFAULT_SKIN),
@@ -79,7 +79,9 @@ fn fresh_simulation(
         DEFAULT_DT,
         Dynamics::Inertial,
     )
-    .map_err(|e| CliError::Input(e.to_string()))
+    .map_err(|e| CliError::Input(e.to_string()))?;
+    sim.set_sampling(spherojam_benches::BENCH_SAMPLE_EVERY, u64::MAX);
+    Ok(sim)
 }
 
 /// Runs the command.

@@ -330,6 +330,8 @@ fn execute(
     let shear_steps = res.shear_steps;
     let max_steps =
         if relax { shear_steps + (c.relax_time_max / c.dt).ceil() as u64 } else { shear_steps };
+    // Observables are read at multiples of sample_every and at the last step only.
+    sim.set_sampling(c.sample_every, max_steps);
     let mut progress = Progress::new(quiet, max_steps, sim.step);
     let mut last_ck_step = sim.step;
     let mut last_ck_time = Instant::now();

@@ -112,6 +112,16 @@ impl ForceOutput {
     }
 }
 
+/// Which totals a force evaluation sums.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Totals {
+    /// Every field of [`ForceTotals`], for a sample.
+    All,
+    /// Only what the overlap guard of every step needs (`n_contacts`, `max_overlap`,
+    /// `deepest_pair`); energy and virials stay zero (about 5 % of a step saved).
+    Guard,
+}
+
 /// Totals of a force evaluation that a measurement needs.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ForceTotals {
@@ -144,13 +154,16 @@ impl Default for ForceTotals {
 
 impl ForceTotals {
     /// Adds one pair's contribution (the fixed summation order is the caller's); the virials
-    /// are [`virial`] of its separation and forces.
+    /// are [`virial`] of its separation and forces. With [`Totals::Guard`] only the guard's
+    /// fields.
     #[inline]
-    pub fn add(&mut self, p: &PairForce, i: u32, j: u32) {
-        let r = Vec3L::from_vec3(&p.r);
-        self.energy += p.energy;
-        self.virial_el += virial(&r, &Vec3L::from_vec3(&p.f_el)).extract(0);
-        self.virial_dis += virial(&r, &Vec3L::from_vec3(&p.f_dis)).extract(0);
+    pub fn add(&mut self, p: &PairForce, i: u32, j: u32, which: Totals) {
+        if which == Totals::All {
+            let r = Vec3L::from_vec3(&p.r);
+            self.energy += p.energy;
+            self.virial_el += virial(&r, &Vec3L::from_vec3(&p.f_el)).extract(0);
+            self.virial_dis += virial(&r, &Vec3L::from_vec3(&p.f_dis)).extract(0);
+        }
         self.n_contacts += 1;
         if 1.0 - p.mu > self.max_overlap {
             self.max_overlap = 1.0 - p.mu;
@@ -180,14 +193,21 @@ impl ForceTotals {
 pub const TOTALS_BLOCK: usize = 256;
 
 /// Totals summed in blocks of [`TOTALS_BLOCK`] list entries; pairs must come in list order.
-#[derive(Clone, Copy, Debug, Default)]
+#[derive(Clone, Copy, Debug)]
 pub struct BlockedTotals {
     total: ForceTotals,
     block: ForceTotals,
     current: usize,
+    which: Totals,
 }
 
 impl BlockedTotals {
+    /// Empty totals that will sum `which`.
+    pub fn new(which: Totals) -> Self {
+        let zero = ForceTotals::default();
+        BlockedTotals { total: zero, block: zero, current: 0, which }
+    }
+
     /// Adds the pair at list index `index` (increasing from call to call).
     #[inline]
     pub fn add(&mut self, index: usize, p: &PairForce, i: u32, j: u32) {
@@ -197,7 +217,7 @@ impl BlockedTotals {
             self.block = ForceTotals::default();
             self.current = b;
         }
-        self.block.add(p, i, j);
+        self.block.add(p, i, j, self.which);
     }
 
     /// The totals. (A block without contacts adds exact zeros, so skipping it is the same.)
@@ -380,15 +400,16 @@ pub trait ForceBackend: core::fmt::Debug + Send {
     /// Name, as listed by `spherojam backends`.
     fn name(&self) -> &'static str;
     /// Writes every particle's force, torque and contact count into `out` (resized to `N`),
-    /// updates the list's per-pair state, and returns the totals. Pair forces only (elastic and
-    /// CD); the per-particle reservoir drag of RD is added by the integrator. Summation order
-    /// is fixed: pairs in list order.
+    /// updates the list's per-pair state, and returns the totals (`which` of them). Pair forces
+    /// only (elastic and CD); the per-particle reservoir drag of RD is added by the integrator.
+    /// Summation order is fixed: pairs in list order.
     fn compute(
         &mut self,
         sys: &System,
         state: &State,
         list: &mut NeighborList,
         out: &mut ForceOutput,
+        which: Totals,
     ) -> ForceTotals;
 
     /// Rebuilds the neighbour list (the serial build by default; a parallel backend may
@@ -467,8 +488,9 @@ pub fn serial_pairs<F: Frames>(
     state: &State,
     pairs: &mut [PairEntry],
     out: &mut ForceOutput,
+    which: Totals,
 ) -> ForceTotals {
-    let mut totals = BlockedTotals::default();
+    let mut totals = BlockedTotals::new(which);
     for (k, e) in pairs.iter_mut().enumerate() {
         if let Some(p) = pair_force(frames, sys, state, e) {
             let (i, j) = (e.i as usize, e.j as usize);
@@ -505,14 +527,15 @@ impl ForceBackend for SerialBackend {
         state: &State,
         list: &mut NeighborList,
         out: &mut ForceOutput,
+        which: Totals,
     ) -> ForceTotals {
         out.reset(state.len());
         if sys.species.all_spheroids() {
             self.spheroids.prepare(&sys.species, state);
-            serial_pairs(&self.spheroids, sys, state, list.pairs_mut(), out)
+            serial_pairs(&self.spheroids, sys, state, list.pairs_mut(), out, which)
         } else {
             self.ellipsoids.prepare(&sys.species, state);
-            serial_pairs(&self.ellipsoids, sys, state, list.pairs_mut(), out)
+            serial_pairs(&self.ellipsoids, sys, state, list.pairs_mut(), out, which)
         }
     }
 }

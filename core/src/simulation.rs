@@ -4,7 +4,7 @@
 
 use crate::Quat;
 use crate::force::{
-    Dissipation, ForceBackend, ForceOutput, ForceTotals, System, Task, add_reservoir_drag,
+    Dissipation, ForceBackend, ForceOutput, ForceTotals, System, Task, Totals, add_reservoir_drag,
 };
 use crate::integrate::{
     Dynamics, Rigid, advance_quat, free_rotation, overdamped_velocities, trapezoid_quat,
@@ -110,11 +110,12 @@ fn evaluate(
     list: &mut NeighborList,
     out: &mut ForceOutput,
     dynamics: Dynamics,
+    which: Totals,
 ) -> ForceTotals {
     if backend.needs_rebuild(list, state, &sys.boxx) {
         backend.rebuild_list(list, state, &sys.species, &sys.boxx);
     }
-    let totals = backend.compute(sys, state, list, out);
+    let totals = backend.compute(sys, state, list, out, which);
     if dynamics == Dynamics::Inertial {
         add_reservoir_drag(sys, state, out);
     }
@@ -161,6 +162,10 @@ pub struct Simulation {
     forces: ForceOutput,
     totals: ForceTotals,
     forces_valid: bool,
+    /// Whether `totals` holds every total ([`Totals::All`]) or only the guard's.
+    totals_complete: bool,
+    /// The sampling schedule of [`Simulation::set_sampling`]: `(every, last)`.
+    sampling: Option<(u64, u64)>,
     pred: State,
     pred_forces: ForceOutput,
     wraps: Vec<i32>,
@@ -218,6 +223,8 @@ impl Simulation {
             forces: ForceOutput::default(),
             totals: ForceTotals::default(),
             forces_valid: false,
+            totals_complete: false,
+            sampling: None,
             pred,
             pred_forces: ForceOutput::default(),
             wraps: Vec::new(),
@@ -257,6 +264,8 @@ impl Simulation {
         let strain = self.strain_at(self.step);
         self.sys.boxx.set_strain(strain);
         self.forces_valid = s.forces.is_some();
+        // A snapshot of a run with the same sampling schedule holds what that step needs.
+        self.totals_complete = self.forces_valid;
         if let Some((f, t)) = s.forces {
             self.forces = f;
             self.totals = t;
@@ -329,14 +338,33 @@ impl Simulation {
         self.strain_base + (step - self.step_base) as Real * self.sys.boxx.shear_rate * self.dt
     }
 
-    /// Forces and totals of the current state (evaluated if needed).
+    /// Forces and totals of the current state (evaluated if needed). Under a sampling
+    /// schedule ([`Simulation::set_sampling`]) the energy and virials of the totals are zero
+    /// at the steps off it.
     pub fn forces(&mut self) -> (&ForceOutput, &ForceTotals) {
         self.ensure_forces();
         (&self.forces, &self.totals)
     }
 
+    /// Declares the steps whose observables will be read: the multiples of `every` and `last`.
+    /// Force evaluations for other steps then sum only what the overlap guard needs
+    /// ([`Totals::Guard`]), not the energy and virials. Without a schedule (the default), every
+    /// evaluation sums all. The trajectory is the same either way.
+    pub fn set_sampling(&mut self, every: u64, last: u64) {
+        self.sampling = (every > 0).then_some((every, last));
+    }
+
+    /// The totals the evaluation of the forces of step `step` must sum.
+    fn totals_for(&self, step: u64) -> Totals {
+        match self.sampling {
+            Some((every, last)) if step % every != 0 && step != last => Totals::Guard,
+            _ => Totals::All,
+        }
+    }
+
     fn ensure_forces(&mut self) {
         if !self.forces_valid {
+            let which = self.totals_for(self.step);
             self.totals = evaluate(
                 &mut *self.backend,
                 &self.sys,
@@ -344,14 +372,34 @@ impl Simulation {
                 &mut self.list,
                 &mut self.forces,
                 self.dynamics,
+                which,
             );
             self.forces_valid = true;
+            self.totals_complete = which == Totals::All;
         }
     }
 
-    /// Observables of the current state.
+    /// Observables of the current state. At a step off the sampling schedule the totals are
+    /// summed again from an evaluation at the current velocities (on a copy of the list, so
+    /// the run goes on unchanged); for inertial dynamics its dissipative stress then differs
+    /// by `O(dt^2)` from the scheduled one, which uses the predicted velocities.
     pub fn sample(&mut self) -> Sample {
         self.ensure_forces();
+        if !self.totals_complete {
+            let mut list = self.list.clone();
+            let mut out = ForceOutput::default();
+            let (sys, state, dynamics) = (&self.sys, &self.state, self.dynamics);
+            let totals = evaluate(
+                &mut *self.backend,
+                sys,
+                state,
+                &mut list,
+                &mut out,
+                dynamics,
+                Totals::All,
+            );
+            return measure(sys, state, &totals, &self.list, self.time, dynamics);
+        }
         measure(&self.sys, &self.state, &self.totals, &self.list, self.time, self.dynamics)
     }
 
@@ -450,6 +498,7 @@ impl Simulation {
             }
             self.backend.run_tasks(&mut tasks);
         }
+        let which = self.totals_for(self.step + 1);
         self.totals = evaluate(
             &mut *self.backend,
             &self.sys,
@@ -457,7 +506,9 @@ impl Simulation {
             &mut self.list,
             &mut self.pred_forces,
             self.dynamics,
+            which,
         );
+        self.totals_complete = which == Totals::All;
         core::mem::swap(&mut self.forces, &mut self.pred_forces);
         {
             // Second half kick with the new forces.
@@ -534,6 +585,7 @@ impl Simulation {
             }
             self.backend.run_tasks(&mut tasks);
         }
+        // The predictor's totals are not used.
         evaluate(
             &mut *self.backend,
             &self.sys,
@@ -541,6 +593,7 @@ impl Simulation {
             &mut self.list,
             &mut self.pred_forces,
             self.dynamics,
+            Totals::Guard,
         );
         {
             // Corrector.

@@ -7,7 +7,9 @@
 //! * `rayon` builds the same neighbour list as the serial build.
 
 use spherojam_backends::{BackendKind, RayonBackend};
-use spherojam_core::force::{Dissipation, ForceBackend, ForceOutput, Model, SerialBackend, System};
+use spherojam_core::force::{
+    Dissipation, ForceBackend, ForceOutput, Model, SerialBackend, System, Totals,
+};
 use spherojam_core::integrate::{DEFAULT_DT, Dynamics};
 use spherojam_core::neighbor::{DEFAULT_SKIN, NeighborList};
 use spherojam_core::setup::{Mixture, sheared_mixture};
@@ -41,11 +43,13 @@ fn rayon_forces_are_bit_identical_for_every_thread_count() {
         let state = sim.state.clone();
         let mut list_ref = sim.list.clone();
         let mut out_ref = ForceOutput::default();
-        let t_ref = SerialBackend::new().compute(&sys, &state, &mut list_ref, &mut out_ref);
+        let t_ref =
+            SerialBackend::new().compute(&sys, &state, &mut list_ref, &mut out_ref, Totals::All);
         for threads in [1, 2, 3, 4, 16] {
             let mut list = sim.list.clone();
             let mut out = ForceOutput::default();
-            let t = RayonBackend::new(threads).compute(&sys, &state, &mut list, &mut out);
+            let t =
+                RayonBackend::new(threads).compute(&sys, &state, &mut list, &mut out, Totals::All);
             let what = format!("N = {n}, alpha = {alpha}, {threads} threads");
             assert_eq!(bits(&out.force), bits(&out_ref.force), "{what}: forces differ");
             assert_eq!(bits(&out.torque), bits(&out_ref.torque), "{what}: torques differ");
@@ -182,4 +186,70 @@ fn backend_names_round_trip() {
             .unwrap_err()
             .contains("compiled: serial, rayon, simd, rayon-simd, or auto")
     );
+}
+
+/// Contract of `Simulation::set_sampling`: a schedule changes what the force evaluations sum,
+/// never the trajectory or a scheduled sample. Over 45 steps (multiples of 10 and the last, 45,
+/// scheduled) the state has the same bits with and without it, for both dynamics and for the
+/// serial and rayon-simd backends; so do the samples at the scheduled steps (energy, elastic
+/// and dissipative pressure tensors); a sample off the schedule re-evaluates its totals: the
+/// same energy, and a dissipative stress within 1e-2 relative (inertial: the current instead of
+/// the predicted velocities, which differ by half a kick of the force change; this fresh,
+/// strongly overlapping start is the worst case).
+#[test]
+fn a_sampling_schedule_changes_no_trajectory_and_no_scheduled_sample() {
+    let bits = |m: &spherojam_core::Mat3| m.map(f64::to_bits);
+    for dynamics in [Dynamics::Inertial, Dynamics::Overdamped] {
+        for kind in [BackendKind::Serial, BackendKind::RayonSimd] {
+            let model = match dynamics {
+                Dynamics::Inertial => Model::default(),
+                Dynamics::Overdamped => {
+                    Model { dissipation: Dissipation::Reservoir, ..Model::default() }
+                }
+            };
+            let run = |schedule: bool| {
+                let (sys, state) =
+                    sheared_mixture(&Mixture::new(1024, 0.66, 1.3), model, 1e-3, 5).unwrap();
+                let list = NeighborList::new(DEFAULT_SKIN);
+                let backend = kind.make(2);
+                let mut sim =
+                    Simulation::new(sys, state, list, backend, DEFAULT_DT, dynamics).unwrap();
+                if schedule {
+                    sim.set_sampling(10, 45);
+                }
+                let mut samples = Vec::new();
+                for step in 0..=45u64 {
+                    if step % 10 == 0 || step == 45 || step == 23 {
+                        samples.push(sim.sample());
+                    }
+                    if step < 45 {
+                        sim.step().unwrap();
+                    }
+                }
+                (sim.state.hash(), samples)
+            };
+            let (h0, s0) = run(false);
+            let (h1, s1) = run(true);
+            let what = format!("{} {dynamics:?}", kind.name());
+            assert_eq!(h0, h1, "{what}: the schedule changed the trajectory");
+            for (k, (a, b)) in s0.iter().zip(&s1).enumerate() {
+                let off = k == 3; // step 23
+                let w = format!("{what}, sample {k}");
+                if off {
+                    assert!((a.energy - b.energy).abs() <= 1e-12 * a.energy.abs(), "{w}");
+                    let d = (a.pressure_dis - b.pressure_dis).norm();
+                    assert!(
+                        d <= 1e-2 * a.pressure_dis.norm().max(1e-300),
+                        "{w}: {d:e} of {:e}, el {:e}",
+                        a.pressure_dis.norm(),
+                        a.pressure_el.norm()
+                    );
+                } else {
+                    assert_eq!(a.energy.to_bits(), b.energy.to_bits(), "{w}");
+                    assert_eq!(bits(&a.pressure_el), bits(&b.pressure_el), "{w}");
+                    assert_eq!(bits(&a.pressure_dis), bits(&b.pressure_dis), "{w}");
+                }
+            }
+        }
+    }
 }

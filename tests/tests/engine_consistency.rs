@@ -48,7 +48,7 @@
 
 use spherojam_core::contact::{Contact, ContactOptions, contact};
 use spherojam_core::force::{
-    Dissipation, ForceBackend, ForceOutput, ForceTotals, Model, SerialBackend, System,
+    Dissipation, ForceBackend, ForceOutput, ForceTotals, Model, SerialBackend, System, Totals,
 };
 use spherojam_core::integrate::{DEFAULT_DT, Dynamics};
 use spherojam_core::lees_edwards::LeesEdwards;
@@ -117,7 +117,7 @@ fn backend_forces(sys: &System, state: &State) -> (ForceOutput, ForceTotals) {
     list.check_box(&sys.species, &sys.boxx).expect("box admits the list");
     list.build(state, &sys.species, &sys.boxx);
     let mut out = ForceOutput::default();
-    let totals = SerialBackend::new().compute(sys, state, &mut list, &mut out);
+    let totals = SerialBackend::new().compute(sys, state, &mut list, &mut out, Totals::All);
     (out, totals)
 }
 
@@ -328,7 +328,7 @@ fn check_list_under_frozen_strain(mix: &Mixture, d_strain: f64, strain_end: f64)
         step += 1;
         sys.boxx.set_strain(f64::from(step) * d_strain);
         list.update(&state, &sys.species, &sys.boxx);
-        backend.compute(&sys, &state, &mut list, &mut out);
+        backend.compute(&sys, &state, &mut list, &mut out, Totals::All);
         let bad = compare_contacts(&sys, &state, &list, &bounds, &mut report);
         assert!(
             bad.is_empty(),
@@ -459,7 +459,7 @@ fn list_forces_equal_all_pairs_forces() {
         let mut list = sim.list.clone();
         list.update(state, &sys.species, &sys.boxx);
         let mut out = ForceOutput::default();
-        let totals = SerialBackend::new().compute(sys, state, &mut list, &mut out);
+        let totals = SerialBackend::new().compute(sys, state, &mut list, &mut out, Totals::All);
         let reference = all_pairs_reference(sys, state);
         let Reference { out: ro, totals: rt, .. } = &reference;
         assert!(rt.n_contacts > 0, "alpha={alpha}: no contacts");

@@ -31,7 +31,7 @@ use spherojam_core::contact::lane::{Lane, LaneMask, Vec3L, f64x4, f64x8};
 use spherojam_core::contact::{Contact, ContactOptions, SpheroidFrame, contact_spheroids};
 use spherojam_core::force::{
     Dissipation, ForceBackend, ForceOutput, ForceTotals, Frames, Model, SerialBackend,
-    SpheroidFrames, System, serial_pairs,
+    SpheroidFrames, System, Totals, serial_pairs,
 };
 use spherojam_core::integrate::{DEFAULT_DT, Dynamics};
 use spherojam_core::neighbor::{DEFAULT_SKIN, NeighborList, PairEntry};
@@ -321,7 +321,7 @@ fn evaluate(
 ) -> Eval {
     let mut list = list.clone();
     let mut out = ForceOutput::default();
-    let totals = backend.compute(sys, state, &mut list, &mut out);
+    let totals = backend.compute(sys, state, &mut list, &mut out, Totals::All);
     Eval { out, totals, pairs: list.pairs().to_vec() }
 }
 
@@ -434,9 +434,17 @@ fn check_list<L: Lane>(
         let mut out = ForceOutput::default();
         out.reset(state.len());
         let totals = if simd {
-            simd_pairs::<L>(&mut Pipeline::default(), &frames, sys, state, &mut pairs, &mut out)
+            simd_pairs::<L>(
+                &mut Pipeline::default(),
+                &frames,
+                sys,
+                state,
+                &mut pairs,
+                &mut out,
+                Totals::All,
+            )
         } else {
-            serial_pairs(&frames, sys, state, &mut pairs, &mut out)
+            serial_pairs(&frames, sys, state, &mut pairs, &mut out, Totals::All)
         };
         Eval { out, totals, pairs }
     };
