@@ -167,6 +167,10 @@ impl LeesEdwards {
     #[inline]
     pub fn wrap(&self, r: &mut Vec3, v: &mut Vec3) -> i32 {
         let l = &self.lengths;
+        // Almost every particle stays inside in a step: no divisions for those.
+        if (0.0..l.x).contains(&r.x) && (0.0..l.y).contains(&r.y) && (0.0..l.z).contains(&r.z) {
+            return 0;
+        }
         let mut k = floor(r.y / l.y);
         if k != 0.0 {
             r.y -= k * l.y;
