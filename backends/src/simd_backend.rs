@@ -135,6 +135,11 @@ impl<L: Lane + Send> ForceBackend for SimdBackend<L> {
     }
 }
 
+thread_local! {
+    /// The pipeline scratch of each pool thread (allocated once per thread, not per job).
+    static PIPELINE: core::cell::RefCell<Pipeline> = core::cell::RefCell::new(Pipeline::default());
+}
+
 /// The `rayon-simd` backend: blocks of [`TOTALS_BLOCK`] entries on a rayon pool, each run
 /// through the [`Pipeline`] into a per-pair buffer and summed into its block's totals, then the
 /// ordered per-particle gather of the rayon backend (each particle's contributions in
@@ -203,13 +208,15 @@ impl ForceBackend for RayonSimdBackend {
                 .pairs_mut()
                 .par_chunks_mut(TOTALS_BLOCK)
                 .zip(results.par_chunks_mut(TOTALS_BLOCK))
-                .map_init(Pipeline::default, |pipeline, (pairs, res)| {
+                .map(|(pairs, res)| {
                     // Every slot is written: the emitted pairs over the cleared block.
                     res.fill(None);
                     let mut t = ForceTotals::default();
-                    pipeline.run::<SimdLane>(frames, sys, state, pairs, |idx, i, j, p| {
-                        t.add(p, i, j, which);
-                        res[idx] = Some(Gather::from(p));
+                    PIPELINE.with_borrow_mut(|pipeline| {
+                        pipeline.run::<SimdLane>(frames, sys, state, pairs, |idx, i, j, p| {
+                            t.add(p, i, j, which);
+                            res[idx] = Some(Gather::from(p));
+                        })
                     });
                     t
                 })
