@@ -24,7 +24,7 @@ fn simd_energy<L: Lane>(pairs: &[BenchPair]) -> f64 {
         };
         let r = Vec3L::<L>::from_fn(|k| at(k).r);
         let (a, b) = (body(|p| &p.sa), body(|p| &p.sb));
-        if let Some(c) =
+        if let Ok(c) =
             kernel::contact_spheroids(&r, &a, &b, L::splat(1.0), L::splat(f64::NAN), true)
         {
             for k in 0..chunk.len() {
@@ -60,7 +60,7 @@ fn kernel(c: &mut Criterion) {
                 let mut l = 0.0;
                 for p in &pairs {
                     let (r, sa, sb) = (Vec3L::from_vec3(&p.r), p.sa.lanes(), p.sb.lanes());
-                    if let Some(s) = kernel::solve_spheroids::<f64>(&r, &sa, &sb, f64::NAN, true) {
+                    if let Ok(s) = kernel::solve_spheroids::<f64>(&r, &sa, &sb, f64::NAN, true) {
                         l += s.lambda;
                     }
                 }

@@ -357,7 +357,7 @@ impl Simulation {
     /// The totals the evaluation of the forces of step `step` must sum.
     fn totals_for(&self, step: u64) -> Totals {
         match self.sampling {
-            Some((every, last)) if step % every != 0 && step != last => Totals::Guard,
+            Some((every, last)) if !step.is_multiple_of(every) && step != last => Totals::Guard,
             _ => Totals::All,
         }
     }
