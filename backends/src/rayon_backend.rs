@@ -170,6 +170,13 @@ fn parallel_pairs<F: Frames + Sync>(
     merge_blocks(&blocks)
 }
 
+/// [`Frames::prepare`] on the current rayon pool.
+pub(crate) fn par_prepare<F: Frames>(frames: &mut F, table: &SpeciesTable, state: &State) {
+    let out = frames.frames_mut();
+    out.clear();
+    out.par_extend(state.quat.par_iter().zip(&state.species).map(|(q, &s)| F::frame(table, q, s)));
+}
+
 /// The totals of consecutive blocks of [`TOTALS_BLOCK`] pairs, in block order (the serial
 /// backends' [`spherojam_core::force::BlockedTotals`]).
 pub(crate) fn merge_blocks(blocks: &[ForceTotals]) -> ForceTotals {
@@ -232,22 +239,10 @@ impl ForceBackend for RayonBackend {
         let RayonBackend { pool, spheroids: sf, ellipsoids: ef, results, incidence, .. } = self;
         pool.0.install(|| {
             if spheroids {
-                sf.0.clear();
-                sf.0.par_extend(state.quat.par_iter().zip(&state.species).map(|(q, &s)| {
-                    spherojam_core::contact::SpheroidFrame::new(
-                        &sys.species.species[s as usize].shape,
-                        q.axis_x(),
-                    )
-                }));
+                par_prepare(sf, &sys.species, state);
                 parallel_pairs(&*sf, sys, state, list.pairs_mut(), results, incidence, out, which)
             } else {
-                ef.0.clear();
-                ef.0.par_extend(state.quat.par_iter().zip(&state.species).map(|(q, &s)| {
-                    spherojam_core::contact::EllipsoidFrame::new(
-                        &sys.species.species[s as usize].shape,
-                        &q.to_matrix(),
-                    )
-                }));
+                par_prepare(ef, &sys.species, state);
                 parallel_pairs(&*ef, sys, state, list.pairs_mut(), results, incidence, out, which)
             }
         })

@@ -6,9 +6,8 @@
 //! `tests/simd_agreement.rs`; the CLI's `auto` backend choice relies on it). Systems with
 //! triaxial species fall back to the scalar general path.
 
-use crate::rayon_backend::{Gather, Incidence, merge_blocks, ordered_gather};
+use crate::rayon_backend::{Gather, Incidence, merge_blocks, ordered_gather, par_prepare};
 use rayon::prelude::*;
-use spherojam_core::contact::SpheroidFrame;
 use spherojam_core::contact::lane::Lane;
 use spherojam_core::force::{
     BlockedTotals, EllipsoidFrames, Entry, ForceBackend, ForceOutput, ForceTotals, Frames,
@@ -49,19 +48,6 @@ pub fn simd_description() -> String {
     };
     let fma = if cfg!(target_feature = "fma") { ", FMA available (unused)" } else { "" };
     format!("{} ({} lanes of f64), {isa}{fma}", SimdLane::NAME, SimdLane::LANES)
-}
-
-/// Fills `frames` for `state` on the current rayon pool (the parallel form of
-/// [`Frames::prepare`]).
-pub(crate) fn par_prepare(frames: &mut SpheroidFrames, table: &SpeciesTable, state: &State) {
-    frames.0.clear();
-    frames.0.par_extend(
-        state
-            .quat
-            .par_iter()
-            .zip(&state.species)
-            .map(|(q, &s)| SpheroidFrame::new(&table.species[s as usize].shape, q.axis_x())),
-    );
 }
 
 /// The SIMD pair loop: the [`Pipeline`] on lanes `L`, scattered in pair order with the

@@ -12,6 +12,7 @@ use crate::contact::{Contact, ContactOptions, EllipsoidFrame, SpheroidFrame, con
 use crate::lees_edwards::LeesEdwards;
 use crate::math::{Mat3, Real, Vec3};
 use crate::neighbor::{NeighborList, PairEntry};
+use crate::orientation::Quat;
 use crate::species::SpeciesTable;
 use crate::state::State;
 use alloc::sync::Arc;
@@ -252,8 +253,20 @@ pub struct PairForce {
 /// Per-particle world-frame shapes for one force evaluation; the contact kernel is chosen by
 /// the type, once per evaluation (static dispatch in the pair loop).
 pub trait Frames {
-    /// Fills the frames for `state`.
-    fn prepare(&mut self, table: &SpeciesTable, state: &State);
+    /// The frame of one particle.
+    type Frame: Send + Sync;
+    /// The frame of a particle of species `species` at orientation `q`.
+    fn frame(table: &SpeciesTable, q: &Quat, species: u16) -> Self::Frame;
+    /// The frames, one per particle.
+    fn frames_mut(&mut self) -> &mut Vec<Self::Frame>;
+    /// Fills the frames for `state` (a parallel backend may fill them with [`Frames::frame`]
+    /// on its threads instead).
+    fn prepare(&mut self, table: &SpeciesTable, state: &State) {
+        let frames = self.frames_mut();
+        frames.clear();
+        frames
+            .extend(state.quat.iter().zip(&state.species).map(|(q, &s)| Self::frame(table, q, s)));
+    }
     /// Contact of `i` and `j` with separation `r = r_j - r_i`, warm-started from `guess` (NaN:
     /// cold start), rejecting separated pairs: `Err` with the `lambda` the pair keeps.
     fn contact(
@@ -271,15 +284,13 @@ pub trait Frames {
 pub struct SpheroidFrames(pub Vec<SpheroidFrame>);
 
 impl Frames for SpheroidFrames {
-    fn prepare(&mut self, table: &SpeciesTable, state: &State) {
-        self.0.clear();
-        self.0.extend(
-            state
-                .quat
-                .iter()
-                .zip(&state.species)
-                .map(|(q, &s)| SpheroidFrame::new(&table.species[s as usize].shape, q.axis_x())),
-        );
+    type Frame = SpheroidFrame;
+    #[inline]
+    fn frame(table: &SpeciesTable, q: &Quat, species: u16) -> SpheroidFrame {
+        SpheroidFrame::new(&table.species[species as usize].shape, q.axis_x())
+    }
+    fn frames_mut(&mut self) -> &mut Vec<SpheroidFrame> {
+        &mut self.0
     }
     #[inline]
     fn contact(
@@ -303,13 +314,13 @@ impl Frames for SpheroidFrames {
 pub struct EllipsoidFrames(pub Vec<EllipsoidFrame>);
 
 impl Frames for EllipsoidFrames {
-    fn prepare(&mut self, table: &SpeciesTable, state: &State) {
-        self.0.clear();
-        self.0.extend(
-            state.quat.iter().zip(&state.species).map(|(q, &s)| {
-                EllipsoidFrame::new(&table.species[s as usize].shape, &q.to_matrix())
-            }),
-        );
+    type Frame = EllipsoidFrame;
+    #[inline]
+    fn frame(table: &SpeciesTable, q: &Quat, species: u16) -> EllipsoidFrame {
+        EllipsoidFrame::new(&table.species[species as usize].shape, &q.to_matrix())
+    }
+    fn frames_mut(&mut self) -> &mut Vec<EllipsoidFrame> {
+        &mut self.0
     }
     #[inline]
     fn contact(
