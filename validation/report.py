@@ -206,7 +206,13 @@ if os.path.exists(rp):
         r = json.load(f)
     # One decay's slope error ignores the scatter between runs: errors scaled by sqrt(chi2/dof).
     s6 = math.sqrt(max(r["stats"]["chi2_per_dof"], 1.0))
-    add("6 relaxation", "fit tau = A (phi_J - phi)^-beta", "converged", f"phi_J {r['phi_J']['value']:.4f} ± {s6 * r['phi_J']['error']:.2g}, beta {r['beta']['value']:.2f} ± {s6 * r['beta']['error']:.2g} (errors x sqrt(chi2/dof))", True)
+    # Converged: finite values and errors, no failed refit, and phi_J beyond the densest point
+    # (a divergence inside the data would be no fit of it). The comparison with the seed's
+    # phi_J and beta belongs to the protocol of the validation issue.
+    vals = [r[k][q] for k in ("phi_J", "beta") for q in ("value", "error")]
+    densest = max((p for p, _, _ in taus), default=float("nan"))
+    ok = all(math.isfinite(v) for v in vals) and r["stats"]["failed_refits"] == 0 and r["phi_J"]["value"] > densest
+    add("6 relaxation", "fit tau = A (phi_J - phi)^-beta", f"converged: finite, no failed refit, phi_J > {densest:g}", f"phi_J {r['phi_J']['value']:.4f} ± {s6 * r['phi_J']['error']:.2g}, beta {r['beta']['value']:.2f} ± {s6 * r['beta']['error']:.2g} (errors x sqrt(chi2/dof)), {r['stats']['failed_refits']} failed refits", ok)
 elif not quick or len(taus) > 3:
     add("6 relaxation", "fit tau = A (phi_J - phi)^-beta", "converged", "fit failed", False)
 
