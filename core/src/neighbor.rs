@@ -2,13 +2,16 @@
 //! Lees-Edwards shear.
 //!
 //! A pair `(i, j)`, `i < j`, is listed when its minimum-image distance is below
-//! `bound_i + bound_j + skin` (bounding radii). The list stays valid while no listed-out pair can
-//! have come within `bound_i + bound_j`: with `d_1 >= d_2` the two largest displacements since
-//! the build (minimum image of `r - r_build`) and `Delta = |strain - strain_build| L_y` the
-//! change of the image offset, it is rebuilt when `d_1 + d_2 + 3 Delta >= skin` (one `Delta`
-//! for the relative shift of the images of a pair across the y boundary, and up to one per
-//! particle for a minimum image of its displacement taken with the current offset after it
-//! crossed that boundary).
+//! `r_c = bound_i + bound_j + skin` (bounding radii). The list stays valid while no listed-out
+//! pair can have come within `bound_i + bound_j`. Displacements are measured in the co-moving
+//! frame: with `e = strain - strain_build` and `A = 1 + e e_x e_y^T` the affine map of the
+//! shear since the build, every position is `r_i = A r_i,build + u_i` modulo the current
+//! Lees-Edwards lattice (which `A` maps the build's lattice onto), so a pair's separation is
+//! `A s + u_i - u_j` for an image `s` of its build separation. With `d_1 >= d_2` the two largest
+//! non-affine displacements `|u|` and `sigma(e) = sqrt(1 + e^2/4) - |e|/2` the smallest singular
+//! value of `A`, a listed-out pair (`|s| >= r_c`) stays beyond contact while
+//! `d_1 + d_2 + (1 - sigma(e)) r_c,max < skin`; the list is rebuilt otherwise. The affine flow
+//! alone thus costs a rebuild only after a strain of about `2 skin / r_c,max`.
 //!
 //! Rows of cells that wrap across the y boundary are searched around the x-position shifted by
 //! the offset, so sheared images are found. Entries keep per-pair state: the last `lambda`
@@ -48,6 +51,9 @@ pub struct NeighborList {
     pairs: Vec<PairEntry>,
     ref_pos: Vec<Vec3>,
     ref_strain: Real,
+    // Largest cutoff `r_c,max` of the species table the list is used with (infinite until
+    // the first build or import, so that an unset value rebuilds).
+    cutoff: Real,
     builds: u64,
     // Scratch of the cell grid.
     cell_start: Vec<u32>,
@@ -80,6 +86,7 @@ impl NeighborList {
             pairs: Vec::new(),
             ref_pos: Vec::new(),
             ref_strain: 0.0,
+            cutoff: Real::INFINITY,
             builds: 0,
             cell_start: Vec::new(),
             cell_items: Vec::new(),
@@ -108,8 +115,10 @@ impl NeighborList {
         }
     }
 
-    /// Restores the persistent part exported by [`NeighborList::export`].
-    pub fn import(&mut self, s: ListState) {
+    /// Restores the persistent part exported by [`NeighborList::export`], for the species
+    /// `table` the list was built with.
+    pub fn import(&mut self, s: ListState, table: &SpeciesTable) {
+        self.cutoff = self.max_cutoff(table);
         self.pairs = s.pairs;
         self.ref_pos = s.ref_pos;
         self.ref_strain = s.ref_strain;
@@ -138,20 +147,24 @@ impl NeighborList {
             || self.exceeds_skin(self.largest_displacements(state, boxx, 0..state.len()), boxx)
     }
 
-    /// The two largest squared displacements since the last build among the particles of
-    /// `range` (which must be within the list's particle count); merge those of several
-    /// ranges with [`merge_largest`] (the result does not depend on the split).
+    /// The two largest squared non-affine displacements `|u|^2` (module doc) since the last
+    /// build among the particles of `range` (which must be within the list's particle count);
+    /// merge those of several ranges with [`merge_largest`] (the result does not depend on the
+    /// split).
     pub fn largest_displacements(
         &self,
         state: &State,
         boxx: &LeesEdwards,
         range: core::ops::Range<usize>,
     ) -> (Real, Real) {
+        let e = boxx.strain() - self.ref_strain;
         // `merge_largest(top, (d, 0))` per particle, in the cheaper form of a scan (NaN
         // compares false and is skipped, as there).
         let (mut d1, mut d2) = (0.0, 0.0);
         for (p, r) in state.pos[range.clone()].iter().zip(&self.ref_pos[range]) {
-            let d = boxx.minimum_image(&(p - r)).0.norm_squared();
+            let mut u = p - r;
+            u.x -= e * r.y;
+            let d = boxx.minimum_image(&u).0.norm_squared();
             if d > d1 {
                 d2 = d1;
                 d1 = d;
@@ -162,11 +175,14 @@ impl NeighborList {
         (d1, d2)
     }
 
-    /// The rebuild criterion of the module doc from the two largest squared displacements of
-    /// all particles.
+    /// The rebuild criterion of the module doc from the two largest squared non-affine
+    /// displacements of all particles.
     pub fn exceeds_skin(&self, (d1, d2): (Real, Real), boxx: &LeesEdwards) -> bool {
-        let delta = (boxx.strain() - self.ref_strain).abs() * boxx.lengths().y;
-        crate::math::sqrt(d1) + crate::math::sqrt(d2) + 3.0 * delta >= self.skin
+        let e = (boxx.strain() - self.ref_strain).abs();
+        // `1 - sigma(e) = e/2 - (sqrt(1 + e^2/4) - 1)`, written without cancellation.
+        let h = 0.25 * e * e;
+        let shrink = 0.5 * e - h / (crate::math::sqrt(1.0 + h) + 1.0);
+        crate::math::sqrt(d1) + crate::math::sqrt(d2) + shrink * self.cutoff >= self.skin
     }
 
     /// Particles the list was built for (0 before the first build).
@@ -205,6 +221,7 @@ impl NeighborList {
         let n = state.len();
         let l = boxx.lengths();
         let rc_max = self.max_cutoff(table);
+        self.cutoff = rc_max;
         let bounds: Vec<Real> = table.species.iter().map(|s| s.shape.bounding_radius()).collect();
         // Cells at least rc_max wide; fewer than 3 along an axis means one cell along it.
         let mut dims: [usize; 3] = core::array::from_fn(|k| {
@@ -409,5 +426,72 @@ mod tests {
             assert_eq!(merge_largest(b, a), expected, "cut {cut}");
         }
         assert_eq!(merge_largest((0.5, 0.5), (Real::NAN, 0.0)), (0.5, 0.5));
+    }
+
+    /// Contract of the co-moving rebuild criterion (module doc): whenever a sheared and
+    /// jittered configuration does not call for a rebuild, every pair within `bound_i +
+    /// bound_j` (minimum image, brute force) is listed; and the affine flow alone calls for a
+    /// rebuild only past the strain where `(1 - sigma(e)) r_c,max` reaches the skin.
+    #[test]
+    fn co_moving_criterion_never_misses_a_pair() {
+        use crate::rng::{Xoshiro256pp, uniform_in, unit_vector};
+        use crate::shape::Ellipsoid;
+        use crate::species::{Species, SpeciesTable};
+        let small = Ellipsoid::spheroid(0.5, 1.3).unwrap();
+        let big = Ellipsoid::spheroid(0.7, 1.3).unwrap();
+        let table =
+            SpeciesTable { species: alloc::vec![Species::new(small, 1.0), Species::new(big, 2.7)] };
+        let bound = |s: u16| table.species[s as usize].shape.bounding_radius();
+        let mut boxx = LeesEdwards::new(Vec3::new(9.0, 8.0, 7.0), 0.0).unwrap();
+        let species: alloc::vec::Vec<u16> = (0..400).map(|i| (i % 2) as u16).collect();
+        let state0 = crate::setup::random_state(species, &boxx, 11);
+        let mut list = NeighborList::new(0.3);
+        list.build(&state0, &table, &boxx);
+        let rc = list.max_cutoff(&table);
+        let mut rng = Xoshiro256pp::new(5);
+        let (mut kept, mut checked) = (0, 0);
+        for trial in 0..150 {
+            let e = uniform_in(&mut rng, -0.5, 0.5);
+            let jitter = uniform_in(&mut rng, 0.0, 0.15);
+            boxx.set_strain(e);
+            let mut state = state0.clone();
+            for (p, v) in state.pos.iter_mut().zip(state.vel.iter_mut()) {
+                *p += Vec3::new(e * p.y, 0.0, 0.0) + unit_vector(&mut rng) * jitter;
+                boxx.wrap(p, v);
+            }
+            if list.needs_rebuild(&state, &boxx) {
+                continue;
+            }
+            kept += 1;
+            let listed: alloc::collections::BTreeSet<(u32, u32)> =
+                list.pairs().iter().map(|e| (e.i, e.j)).collect();
+            for i in 0..state.len() {
+                for j in i + 1..state.len() {
+                    let d = boxx.minimum_image(&(state.pos[j] - state.pos[i])).0.norm();
+                    if d < bound(state.species[i]) + bound(state.species[j]) {
+                        checked += 1;
+                        assert!(
+                            listed.contains(&(i as u32, j as u32)),
+                            "trial {trial}: ({i}, {j})"
+                        );
+                    }
+                }
+            }
+        }
+        assert!(kept > 20 && checked > 1000, "vacuous: {kept} kept, {checked} checked");
+        // Pure affine flow: (1 - sigma(e)) r_c = skin at e* with e*/2 a little above skin / r_c.
+        let affine = |e: Real| {
+            let mut b = boxx;
+            b.set_strain(e);
+            let mut state = state0.clone();
+            for (p, v) in state.pos.iter_mut().zip(state.vel.iter_mut()) {
+                p.x += e * p.y;
+                b.wrap(p, v);
+            }
+            list.needs_rebuild(&state, &b)
+        };
+        let e_star = 2.0 * 0.3 / rc;
+        assert!(!affine(0.99 * e_star) && !affine(-0.99 * e_star));
+        assert!(affine(1.2 * e_star) && affine(-1.2 * e_star));
     }
 }

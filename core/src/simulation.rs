@@ -255,7 +255,7 @@ impl Simulation {
     pub fn restore(&mut self, s: Snapshot) {
         self.state = s.state;
         self.pred = self.state.clone();
-        self.list.import(s.list);
+        self.list.import(s.list, &self.sys.species);
         self.step = s.step;
         self.time = s.time;
         self.sys.boxx.shear_rate = s.shear_rate;
