@@ -1,7 +1,7 @@
 //! Contract: every backend reproduces the serial reference.
-//! * `rayon` is bit-identical to `serial` for every thread count (1, 2, 3, 4, 16): every
-//!   force, torque, contact count, total and the list's per-pair state after a force
-//!   evaluation, and the hash of the whole state after 200 steps (N = 1024) and after 40
+//! * `rayon` and `rayon-simd` are bit-identical to `serial` for every thread count from 1 to
+//!   16: every force, torque, contact count, total and the list's per-pair state after a force
+//!   evaluation (the parallel pair pass and its scatter), and the hash of the whole state after 200 steps (N = 1024) and after 40
 //!   steps of a system large enough for the parallel integrator loops (N = 1024, also
 //!   `rayon-simd`, inertial and overdamped), with the same list builds.
 //! * `rayon` builds the same neighbour list as the serial build.
@@ -45,12 +45,16 @@ fn rayon_forces_are_bit_identical_for_every_thread_count() {
         let mut out_ref = ForceOutput::default();
         let t_ref =
             SerialBackend::new().compute(&sys, &state, &mut list_ref, &mut out_ref, Totals::All);
-        for threads in [1, 2, 3, 4, 16] {
+        for (threads, simd) in (1..=16).flat_map(|t| [(t, false), (t, true)]) {
             let mut list = sim.list.clone();
             let mut out = ForceOutput::default();
-            let t =
-                RayonBackend::new(threads).compute(&sys, &state, &mut list, &mut out, Totals::All);
-            let what = format!("N = {n}, alpha = {alpha}, {threads} threads");
+            let mut backend: Box<dyn ForceBackend> = if simd {
+                Box::new(spherojam_backends::RayonSimdBackend::new(threads))
+            } else {
+                Box::new(RayonBackend::new(threads))
+            };
+            let t = backend.compute(&sys, &state, &mut list, &mut out, Totals::All);
+            let what = format!("N = {n}, alpha = {alpha}, {}, {threads} threads", backend.name());
             assert_eq!(bits(&out.force), bits(&out_ref.force), "{what}: forces differ");
             assert_eq!(bits(&out.torque), bits(&out_ref.torque), "{what}: torques differ");
             assert_eq!(out.contacts, out_ref.contacts, "{what}: contact counts differ");
