@@ -310,7 +310,11 @@ pub fn decode(data: &[u8], what: &Path) -> Result<Checkpoint, CliError> {
 
 /// Writes `bytes` to `dir/name` atomically: a temporary file, flushed and synced, then renamed.
 pub fn write_atomic(dir: &Path, name: &str, bytes: &[u8]) -> Result<(), CliError> {
-    let tmp = dir.join(format!(".{name}.tmp"));
+    // A name of this process and call, so that writers of one file in several processes
+    // (the manifest of concurrent sweeps) never share a temporary file.
+    static CALLS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let tmp = dir.join(format!(".{name}.{}.{call}.tmp", std::process::id()));
     let dest = dir.join(name);
     let werr = |source| CliError::Write { path: dest.clone(), source };
     let mut f = std::fs::File::create(&tmp).map_err(werr)?;

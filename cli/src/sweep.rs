@@ -13,12 +13,24 @@
 //! seed = [1, 2]
 //! [run]                       # any key of a run configuration, for every point
 //! strain = 2.0
+//! [slurm]                     # optional, for --emit-slurm
+//! cpus_per_task = 1           # also each task's --threads [1]
+//! time = "02:00:00"           # --time, --mem, --partition, --account when given
+//! mem = "2G"
+//! partition = "short"
+//! account = "myproject"
+//! extra = ["--qos=normal"]    # further `#SBATCH` lines, verbatim
 //! ```
 //! Points are the Cartesian product in the order alpha, n, phi, shear_rate, seed (the last
 //! varies fastest); point `k` lives in `DIR/pKKKK_...`. Rerunning skips finished points and
 //! resumes interrupted ones from their checkpoints; SLURM tasks share nothing but the sweep
 //! directory and write only their own run directories (the manifest is written by local
 //! sweeps and by `spherojam sweep SPEC --status`).
+//!
+//! Any number of sweep processes and SLURM tasks may work on one spec at once: a point is
+//! claimed before anything of it is written, by an exclusive advisory lock (`flock`) on
+//! `DIR/.claims/pKKKK.lock` held while it runs. The operating system drops the lock when its
+//! process ends, however it ends, so the claim of a killed process is free again at once.
 
 use crate::config::{Protocol, Resolved, RunConfig, parse_config};
 use crate::error::CliError;
@@ -41,9 +53,14 @@ pub struct SweepArgs {
     /// Run only point K (0-based; `slurm` reads SLURM_ARRAY_TASK_ID).
     #[arg(long, value_name = "K")]
     pub task: Option<String>,
-    /// Print a SLURM job-array script for this sweep and exit.
+    /// Print a SLURM job-array script for this sweep and exit (creates its log directory,
+    /// DIR/slurm-logs).
     #[arg(long = "emit-slurm")]
     pub emit_slurm: bool,
+    /// Threads of each run whose `threads` is 0 [cores / jobs; a SLURM task:
+    /// SLURM_CPUS_PER_TASK].
+    #[arg(long, value_name = "T")]
+    pub threads: Option<usize>,
     /// Only write the manifest (states of all points) and exit.
     #[arg(long)]
     pub status: bool,
@@ -60,6 +77,26 @@ struct Spec {
     jobs: Option<usize>,
     grid: toml::Table,
     run: Option<toml::Table>,
+    slurm: Option<Slurm>,
+}
+
+/// The `[slurm]` table of a spec: resources of each task of the job array.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Slurm {
+    /// CPUs per task (`--cpus-per-task`, and the `--threads` of its run) [1].
+    pub cpus_per_task: Option<u32>,
+    /// Wall-clock limit (`--time`, e.g. "02:00:00").
+    pub time: Option<String>,
+    /// Memory (`--mem`, e.g. "2G").
+    pub mem: Option<String>,
+    /// Partition (`--partition`).
+    pub partition: Option<String>,
+    /// Account (`--account`).
+    pub account: Option<String>,
+    /// Further `#SBATCH` lines, verbatim (e.g. "--qos=normal").
+    #[serde(default)]
+    pub extra: Vec<String>,
 }
 
 /// One point of the grid.
@@ -84,6 +121,8 @@ pub struct Sweep {
     pub points: Vec<Point>,
     /// Default number of simultaneous runs.
     pub jobs: usize,
+    /// SLURM resources of the spec's `[slurm]` table.
+    pub slurm: Slurm,
 }
 
 const AXES: [&str; 5] = ["alpha", "n", "phi", "shear_rate", "seed"];
@@ -223,6 +262,18 @@ impl Sweep {
                 "{origin}: the grid has {total} points, more than {MAX_POINTS}: split it into several specs"
             )));
         }
+        let slurm = spec.slurm.unwrap_or_default();
+        let values = [&slurm.time, &slurm.mem, &slurm.partition, &slurm.account];
+        for v in values.into_iter().flatten().chain(&slurm.extra) {
+            if v.trim().is_empty() || v.contains(['\n', '\r']) {
+                return Err(CliError::Input(format!(
+                    "{origin}: slurm: {v:?} must be a non-empty single line"
+                )));
+            }
+        }
+        if slurm.cpus_per_task == Some(0) {
+            return Err(CliError::Input(format!("{origin}: slurm.cpus_per_task must be >= 1")));
+        }
         let mut points = Vec::new();
         for &alpha in &alphas {
             for &n in &ns {
@@ -260,7 +311,7 @@ impl Sweep {
         // One run per core by default: one-thread runs side by side do more work per second
         // than one multi-threaded run at a time (README, "Sweeps").
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-        Ok(Sweep { protocol, dir, points, jobs: spec.jobs.unwrap_or(cores).max(1) })
+        Ok(Sweep { protocol, dir, points, jobs: spec.jobs.unwrap_or(cores).max(1), slurm })
     }
 
     /// Writes `manifest.csv` (atomically) with each point's parameters, directory and state.
@@ -308,11 +359,50 @@ impl Sweep {
     }
 }
 
-/// Runs one point, recording a failure in its directory.
-fn run_one(p: &Point, share: usize) -> Result<(), String> {
+/// An exclusive claim on a point (module doc); released when dropped or when the process
+/// ends.
+struct Claim(#[allow(dead_code)] std::fs::File);
+
+/// Claims point `index` of the sweep in `dir`: `None` when another process holds it.
+fn claim(dir: &Path, index: usize) -> Result<Option<Claim>, CliError> {
+    let claims = dir.join(".claims");
+    std::fs::create_dir_all(&claims)
+        .map_err(|source| CliError::Write { path: claims.clone(), source })?;
+    let path = claims.join(format!("p{index:04}.lock"));
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .map_err(|source| CliError::Write { path: path.clone(), source })?;
+    match file.try_lock() {
+        Ok(()) => Ok(Some(Claim(file))),
+        Err(std::fs::TryLockError::WouldBlock) => Ok(None),
+        Err(std::fs::TryLockError::Error(source)) => Err(CliError::Write { path, source }),
+    }
+}
+
+/// What became of a point a process tried to run.
+enum Outcome {
+    Ran(Result<(), String>),
+    /// Another process holds its claim, or finished it meanwhile.
+    Elsewhere,
+}
+
+/// Claims and runs one point, recording a failure in its directory.
+fn run_one(sweep_dir: &Path, p: &Point, share: usize) -> Outcome {
+    let _claim = match claim(sweep_dir, p.index) {
+        Ok(Some(c)) => c,
+        Ok(None) => return Outcome::Elsewhere,
+        Err(e) => return Outcome::Ran(Err(e.to_string())),
+    };
+    // Another process may have finished it between our listing and our claim.
+    if run_state(&p.dir) == "done" {
+        return Outcome::Elsewhere;
+    }
     let err_file = p.dir.join("error.txt");
     let _ = std::fs::remove_file(&err_file);
-    match run_point(&p.res, true, share) {
+    Outcome::Ran(match run_point(&p.res, true, share) {
         Ok(()) => Ok(()),
         Err(e) => {
             let msg = e.to_string();
@@ -320,23 +410,84 @@ fn run_one(p: &Point, share: usize) -> Result<(), String> {
             let _ = std::fs::write(&err_file, format!("{msg}\n"));
             Err(msg)
         }
-    }
+    })
 }
 
+/// `s` as one word for bash: single-quoted, each `'` written as `'\''`.
+pub fn shell_quote(s: &str) -> String {
+    format!("'{}'", s.replace('\'', r"'\''"))
+}
+
+/// `s` as one argument of an `#SBATCH` line, whose parser (not a shell) takes `"..."` as
+/// quotes and `\` as an escape: in double quotes, `"` and `\` escaped.
+fn sbatch_quote(s: &str) -> String {
+    format!("\"{}\"", s.replace('\\', r"\\").replace('"', r#"\""#))
+}
+
+/// A path for the text of the script: lossless, or a clear error.
+fn utf8_path<'a>(p: &'a Path, what: &str) -> Result<&'a str, CliError> {
+    let s = p.to_str().ok_or_else(|| {
+        CliError::Input(format!(
+            "the {what} path {} is not valid UTF-8: move the sweep to a plainly named directory",
+            p.display()
+        ))
+    })?;
+    if s.contains(['\n', '\r']) {
+        return Err(CliError::Input(format!(
+            "the {what} path {s:?} holds a line break, which no SLURM script can carry: rename it"
+        )));
+    }
+    Ok(s)
+}
+
+/// The job-array script of the sweep, and the log directory it writes to (created here, since
+/// SLURM opens each task's output file before the script runs).
 fn slurm_script(sweep: &Sweep, spec: &Path) -> Result<String, CliError> {
     let exe = std::env::current_exe()
         .map_err(|source| CliError::Read { path: "spherojam executable".into(), source })?;
     let spec = std::fs::canonicalize(spec)
         .map_err(|source| CliError::Read { path: spec.to_path_buf(), source })?;
     let dir = std::path::absolute(&sweep.dir).unwrap_or(sweep.dir.clone());
-    Ok(format!(
-        "#!/bin/bash\n# SLURM job array for the spherojam sweep {spec}: {n} points, task k runs point k.\n#SBATCH --job-name=spherojam-sweep\n#SBATCH --array=0-{last}\n#SBATCH --cpus-per-task=1\n#SBATCH --output={dir}/slurm-%A_%a.out\nset -euo pipefail\nmkdir -p '{dir}'\nexec '{exe}' sweep '{spec}' --task \"${{SLURM_ARRAY_TASK_ID}}\" --quiet\n",
-        spec = spec.display(),
-        n = sweep.points.len(),
-        last = sweep.points.len().saturating_sub(1),
-        dir = dir.display(),
-        exe = exe.display(),
-    ))
+    let logs = dir.join("slurm-logs");
+    let (exe_s, spec_s, logs_s) =
+        (utf8_path(&exe, "executable")?, utf8_path(&spec, "spec")?, utf8_path(&logs, "log")?);
+    std::fs::create_dir_all(&logs)
+        .map_err(|source| CliError::Write { path: logs.clone(), source })?;
+    let sl = &sweep.slurm;
+    let cpus = sl.cpus_per_task.unwrap_or(1);
+    let mut s = String::from("#!/bin/bash\n");
+    let _ = writeln!(
+        s,
+        "# SLURM job array of a spherojam sweep: {} points, task k runs point k.",
+        sweep.points.len()
+    );
+    let _ = writeln!(s, "#SBATCH --job-name=spherojam-sweep");
+    let _ = writeln!(s, "#SBATCH --array=0-{}", sweep.points.len().saturating_sub(1));
+    let _ = writeln!(s, "#SBATCH --cpus-per-task={cpus}");
+    for (flag, v) in [
+        ("time", &sl.time),
+        ("mem", &sl.mem),
+        ("partition", &sl.partition),
+        ("account", &sl.account),
+    ] {
+        if let Some(v) = v {
+            let _ = writeln!(s, "#SBATCH --{flag}={}", sbatch_quote(v.trim()));
+        }
+    }
+    for line in &sl.extra {
+        let _ = writeln!(s, "#SBATCH {}", line.trim());
+    }
+    // `%` starts a filename pattern of SLURM's; `%%` is a literal one.
+    let out = format!("{}/slurm-%A_%a.out", logs_s.replace('%', "%%"));
+    let _ = writeln!(s, "#SBATCH --output={}", sbatch_quote(&out));
+    let _ = writeln!(s, "set -euo pipefail");
+    let _ = writeln!(
+        s,
+        "exec {} sweep {} --task \"${{SLURM_ARRAY_TASK_ID}}\" --threads \"${{SLURM_CPUS_PER_TASK:-{cpus}}}\" --quiet",
+        shell_quote(exe_s),
+        shell_quote(spec_s)
+    );
+    Ok(s)
 }
 
 /// Runs the command.
@@ -384,17 +535,27 @@ pub fn run(args: &SweepArgs) -> Result<(), CliError> {
             return Ok(());
         }
         // A SLURM task uses the CPUs allocated to it (all cores elsewhere).
-        let share = std::env::var("SLURM_CPUS_PER_TASK")
-            .ok()
-            .and_then(|s| s.trim().parse::<usize>().ok())
+        let share = args
+            .threads
+            .or_else(|| {
+                std::env::var("SLURM_CPUS_PER_TASK").ok().and_then(|s| s.trim().parse().ok())
+            })
             .unwrap_or(0);
-        return run_one(p, share).map_err(|e| CliError::Failed(format!("point {k}: {e}")));
+        return match run_one(&sweep.dir, p, share) {
+            Outcome::Ran(r) => r.map_err(|e| CliError::Failed(format!("point {k}: {e}"))),
+            Outcome::Elsewhere => {
+                if !args.quiet {
+                    eprintln!("spherojam sweep: point {k} is run by another process: skipped");
+                }
+                Ok(())
+            }
+        };
     }
     let jobs = args.jobs.unwrap_or(sweep.jobs).max(1);
     // Each of the `jobs` runs at once gets its share of the cores (runs with an explicit
     // `threads` keep it).
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let share = (cores / jobs).max(1);
+    let share = args.threads.unwrap_or((cores / jobs).max(1));
     let todo: Vec<usize> =
         sweep.points.iter().filter(|p| run_state(&p.dir) != "done").map(|p| p.index).collect();
     if !args.quiet {
@@ -411,8 +572,9 @@ pub fn run(args: &SweepArgs) -> Result<(), CliError> {
         return Ok(());
     }
     let next = AtomicUsize::new(0);
-    let (tx, rx) = mpsc::channel::<(usize, bool, Result<(), String>)>();
+    let (tx, rx) = mpsc::channel::<(usize, bool, Option<Result<(), String>>)>();
     let mut failed: Vec<(usize, String)> = Vec::new();
+    let mut elsewhere: Vec<usize> = Vec::new();
     std::thread::scope(|s| {
         for _ in 0..jobs.min(todo.len()) {
             let tx = tx.clone();
@@ -421,8 +583,11 @@ pub fn run(args: &SweepArgs) -> Result<(), CliError> {
                 loop {
                     let k = next.fetch_add(1, Ordering::SeqCst);
                     let Some(&idx) = todo.get(k) else { break };
-                    let _ = tx.send((idx, true, Ok(())));
-                    let r = run_one(&sweep.points[idx], share);
+                    let _ = tx.send((idx, true, None));
+                    let r = match run_one(&sweep.dir, &sweep.points[idx], share) {
+                        Outcome::Ran(r) => Some(r),
+                        Outcome::Elsewhere => None,
+                    };
                     let _ = tx.send((idx, false, r));
                 }
             });
@@ -436,14 +601,18 @@ pub fn run(args: &SweepArgs) -> Result<(), CliError> {
             } else {
                 running.retain(|&i| i != idx);
                 finished += 1;
-                if let Err(e) = &r {
-                    failed.push((idx, e.clone()));
-                }
+                let what = match &r {
+                    Some(Ok(())) => "done".to_string(),
+                    Some(Err(e)) => {
+                        failed.push((idx, e.clone()));
+                        format!("FAILED: {e}")
+                    }
+                    None => {
+                        elsewhere.push(idx);
+                        "skipped (run by another process)".to_string()
+                    }
+                };
                 if !args.quiet {
-                    let what = match &r {
-                        Ok(()) => "done".to_string(),
-                        Err(e) => format!("FAILED: {e}"),
-                    };
                     eprintln!("spherojam sweep: [{finished}/{}] point {idx} {what}", todo.len());
                 }
             }
@@ -451,6 +620,12 @@ pub fn run(args: &SweepArgs) -> Result<(), CliError> {
         }
     });
     sweep.write_manifest(&[], &failed)?;
+    if !elsewhere.is_empty() && !args.quiet {
+        eprintln!(
+            "spherojam sweep: {} points left to the processes running them: {elsewhere:?}",
+            elsewhere.len()
+        );
+    }
     if failed.is_empty() {
         Ok(())
     } else {

@@ -2,7 +2,11 @@
 //! * a sweep of tiny runs, run twice, does nothing the second time (same manifest, same files);
 //! * a sweep killed mid-way and rerun completes with the same table as an uninterrupted one;
 //! * the emitted SLURM script runs each point when `SLURM_ARRAY_TASK_ID` is set by hand, and
-//!   gives the same table;
+//!   gives the same table; on a real cluster (`tests/slurm/start-cluster.sh`), submitted with
+//!   `sbatch` from a path with a space, `'`, `$` and `%`, it runs every point, writes its logs
+//!   where it says, and gives the same table;
+//! * concurrent sweeps and SLURM tasks on one spec run distinct points, none fails, a killed
+//!   one's claim is taken over, and the table is that of a single sweep;
 //! * bad specs are one-line errors with exit code 2 that write nothing.
 
 use std::path::{Path, PathBuf};
@@ -70,7 +74,9 @@ fn snapshot(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
 
 #[test]
 fn second_run_does_nothing_and_slurm_tasks_match() {
-    let root = scratch("twice");
+    // A path the script must quote for the shell.
+    let root = scratch("twice").join("it's $HOME `x` 100%");
+    std::fs::create_dir_all(&root).unwrap();
     let spec = write_spec(&root, SPEC);
     assert!(
         bin().arg("sweep").arg(&spec).args(["--jobs", "2", "--quiet"]).status().unwrap().success()
@@ -92,6 +98,8 @@ fn second_run_does_nothing_and_slurm_tasks_match() {
     let o = bin().arg("sweep").arg(&spec).arg("--emit-slurm").output().unwrap();
     let script = String::from_utf8(o.stdout).unwrap();
     assert!(script.contains("#SBATCH --array=0-5"), "{script}");
+    assert!(script.contains("--threads \"${SLURM_CPUS_PER_TASK:-1}\""), "{script}");
+    assert!(root.join("s.sweep/slurm-logs").is_dir(), "log directory not created");
     std::fs::remove_dir_all(&sweep).unwrap();
     let sh = root.join("job.sh");
     std::fs::write(&sh, &script).unwrap();
@@ -141,6 +149,105 @@ fn killed_sweep_reruns_to_the_same_table() {
     assert_eq!(table(&root.join("s.sweep")), reference);
 }
 
+/// The points each process reported as done (`point K done` lines of its stderr).
+fn done_points(stderr: &[u8]) -> Vec<usize> {
+    String::from_utf8_lossy(stderr)
+        .lines()
+        .filter_map(|l| l.split("] point ").nth(1))
+        .filter_map(|r| r.strip_suffix(" done"))
+        .map(|k| k.trim().parse().unwrap())
+        .collect()
+}
+
+#[test]
+fn concurrent_sweeps_run_distinct_points_and_survive_a_kill() {
+    let long = SPEC.replace("steps = 400", "steps = 2500");
+    let reference_root = scratch("conc-ref");
+    let ref_spec = write_spec(&reference_root, &long);
+    assert!(bin().arg("sweep").arg(&ref_spec).arg("--quiet").status().unwrap().success());
+    let reference = table(&reference_root.join("s.sweep"));
+    let root = scratch("conc");
+    let spec = write_spec(&root, &long);
+    let sweep = |extra: &[&str]| {
+        bin()
+            .arg("sweep")
+            .arg(&spec)
+            .args(["--jobs", "1", "--threads", "1"])
+            .args(extra)
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    // Three local sweeps and a SLURM-style task at once; the first is killed mid-way.
+    let mut victim = sweep(&[]);
+    let others = [sweep(&[]), sweep(&[]), sweep(&["--task", "3"])];
+    std::thread::sleep(Duration::from_millis(400));
+    let killed = victim.try_wait().unwrap().is_none();
+    victim.kill().unwrap();
+    victim.wait().unwrap();
+    // A fourth, started after the kill, takes over whatever the victim held.
+    let late = sweep(&[]);
+    let mut done = Vec::new();
+    for child in others.into_iter().chain([late]) {
+        let o = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "a concurrent sweep failed: {err}");
+        assert!(!err.contains("FAILED") && !err.contains("corrupt"), "{err}");
+        done.extend(done_points(&o.stderr));
+    }
+    assert!(killed, "the victim finished before the kill: make the runs longer");
+    let mut unique = done.clone();
+    unique.sort();
+    unique.dedup();
+    assert_eq!(unique.len(), done.len(), "a point was run twice to the end: {done:?}");
+    let o = bin().arg("sweep").arg(&spec).output().unwrap();
+    assert!(String::from_utf8_lossy(&o.stderr).contains("6 done, 0 to run"));
+    assert_eq!(table(&root.join("s.sweep")), reference);
+}
+
+/// The emitted script on a real SLURM cluster (module doc). Skipped, saying so, where no
+/// cluster answers `sinfo`; with `SPHEROJAM_REQUIRE_SLURM=1` (CI, which starts one) that fails.
+#[test]
+fn slurm_job_array_runs_on_a_real_cluster() {
+    let up = Command::new("sinfo").arg("-h").output().is_ok_and(|o| o.status.success());
+    if !up {
+        assert!(
+            std::env::var("SPHEROJAM_REQUIRE_SLURM").as_deref() != Ok("1"),
+            "SPHEROJAM_REQUIRE_SLURM=1 but no SLURM cluster answers `sinfo`"
+        );
+        eprintln!(
+            "SKIPPED slurm_job_array_runs_on_a_real_cluster: no SLURM cluster answers `sinfo` \
+             (tests/slurm/start-cluster.sh starts one, as root, after apt-get install slurm-wlm munge)"
+        );
+        return;
+    }
+    let text = format!(
+        "{SPEC}[slurm]\ncpus_per_task = 1\ntime = \"00:10:00\"\nmem = \"300M\"\nextra = [\"--comment=spherojam-test\"]\n"
+    );
+    let reference_root = scratch("slurm-ref");
+    let ref_spec = write_spec(&reference_root, &text);
+    assert!(bin().arg("sweep").arg(&ref_spec).arg("--quiet").status().unwrap().success());
+    let reference = table(&reference_root.join("s.sweep"));
+    let root = scratch("slurm").join("it's $HOME 100% here");
+    std::fs::create_dir_all(&root).unwrap();
+    let spec = write_spec(&root, &text);
+    let o = bin().arg("sweep").arg(&spec).arg("--emit-slurm").output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let logs = root.join("s.sweep/slurm-logs");
+    assert!(logs.is_dir(), "the log directory must exist before sbatch opens the logs");
+    let script = root.join("job.sh");
+    std::fs::write(&script, &o.stdout).unwrap();
+    let o = Command::new("sbatch").arg("--wait").arg(&script).current_dir("/").output().unwrap();
+    assert!(o.status.success(), "sbatch: {}", String::from_utf8_lossy(&o.stderr));
+    let job: String =
+        String::from_utf8_lossy(&o.stdout).chars().filter(char::is_ascii_digit).collect();
+    for k in 0..6 {
+        let log = logs.join(format!("slurm-{job}_{k}.out"));
+        assert!(log.exists(), "no log {}", log.display());
+    }
+    assert_eq!(table(&root.join("s.sweep")), reference, "the job array's table");
+}
+
 #[test]
 fn bad_specs_are_refused_before_anything_runs() {
     let root = scratch("bad");
@@ -162,6 +269,12 @@ fn bad_specs_are_refused_before_anything_runs() {
         ),
         (SPEC.replace("n = [64]", "n = [64.5]"), "grid.n must hold integers in [0, 1073741824]"),
         (SPEC.replace("n = [64]", "n = [1e12]"), "grid.n must hold integers in [0, 1073741824]"),
+        (format!("{SPEC}[slurm]\ncpus_per_task = 0\n"), "slurm.cpus_per_task must be >= 1"),
+        (
+            format!("{SPEC}[slurm]\ntime = \"1:00\\n#SBATCH x\"\n"),
+            "must be a non-empty single line",
+        ),
+        (format!("{SPEC}[slurm]\nqueue = \"a\"\n"), "unknown field `queue`"),
     ];
     for (text, needle) in cases {
         let spec = write_spec(&root, &text);
