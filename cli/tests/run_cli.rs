@@ -7,7 +7,9 @@
 //!   panic and no files;
 //! * the written `run.toml` reruns identically; the default file of `config --print-default`
 //!   parses to the defaults;
-//! * the last extended-XYZ frame parses back to exactly the final state of the checkpoint;
+//! * the last extended-XYZ frame parses back to exactly the final state of the checkpoint, and
+//!   ASE and OVITO (`tests/readers/check_xyz.py`) read from it the run's cell, positions,
+//!   masses, velocities, angular velocities, orientations and species;
 //! * corrupt checkpoints and truncated outputs are detected (exit 2); an existing run
 //!   directory is never overwritten without `--force`;
 //! * `relax` fits a relaxation time.
@@ -149,6 +151,56 @@ const SMALL: [&str; 11] = [
     "10",
     "--quiet",
 ];
+
+/// The final frame as ASE and OVITO read it, against the final checkpoint (module doc).
+/// Skipped, saying so, where Python or numpy is missing; the readers that are not installed
+/// are skipped by the script, which says so, unless `SPHEROJAM_REQUIRE_READERS=1` (CI).
+#[test]
+fn snapshots_read_right_in_ase_and_ovito() {
+    let has_numpy = Command::new("python3")
+        .args(["-c", "import numpy"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !has_numpy {
+        assert!(
+            std::env::var("SPHEROJAM_REQUIRE_READERS").as_deref() != Ok("1"),
+            "SPHEROJAM_REQUIRE_READERS=1 but python3 with numpy is missing"
+        );
+        eprintln!("SKIPPED snapshots_read_right_in_ase_and_ovito: no python3 with numpy");
+        return;
+    }
+    let a = scratch("readers").join("a");
+    assert!(bin().arg("shear").args(SMALL).arg("--out").arg(&a).status().unwrap().success());
+    let ck = checkpoint::load(&a).unwrap();
+    let st = &ck.snap.state;
+    let frames = xyz::parse(&String::from_utf8(read(&a.join("snapshots.xyz"))).unwrap()).unwrap();
+    let last = frames.last().unwrap();
+    let l = &last.lattice;
+    let v3 = |v: &[spherojam_core::Vec3]| -> Vec<[f64; 3]> {
+        v.iter().map(|x| [x.x, x.y, x.z]).collect()
+    };
+    // Default units: the small particle has mass 1, a big one 1.4^3 (equal density).
+    let mass: Vec<f64> =
+        st.species.iter().map(|&s| if s == 0 { 1.0 } else { 1.4f64.powi(3) }).collect();
+    let expected = serde_json::json!({
+        "cell": [[l[0], l[1], l[2]], [l[3], l[4], l[5]], [l[6], l[7], l[8]]],
+        "species": st.species.iter().map(|&s| xyz::species_name(s)).collect::<Vec<_>>(),
+        "pos": v3(&st.pos),
+        "vel": v3(&st.vel),
+        "omega": v3(&st.omega),
+        "quat": st.quat.iter().map(|q| [q.x, q.y, q.z, q.w]).collect::<Vec<_>>(),
+        "shape": v3(&last.shapes),
+        "mass": mass,
+    });
+    let ex = a.join("expected.json");
+    std::fs::write(&ex, serde_json::to_vec(&expected).unwrap()).unwrap();
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/readers/check_xyz.py");
+    let o =
+        Command::new("python3").arg(script).arg(a.join("snapshots.xyz")).arg(&ex).output().unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    eprintln!("{out}");
+    assert!(o.status.success(), "{out}{}", String::from_utf8_lossy(&o.stderr));
+}
 
 #[test]
 fn run_toml_reruns_identically_and_xyz_parses_back() {
