@@ -83,6 +83,10 @@ pub struct RunConfig {
     pub checkpoint_every: String,
     /// Seed of the initial configuration.
     pub seed: u64,
+    /// Start from this state instead of a random one: an extended XYZ file or a finished run
+    /// directory (`crate::init`); n, phi, the box and the strain come from it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub init: Option<String>,
     /// Force backend.
     pub backend: String,
     /// Threads (0: all cores).
@@ -125,6 +129,7 @@ impl Default for RunConfig {
             snapshot_every: 0,
             checkpoint_every: "10m".into(),
             seed: 1,
+            init: None,
             backend: "auto".into(),
             threads: 0,
             skin: DEFAULT_SKIN,
@@ -151,7 +156,7 @@ pub struct RunArgs {
     #[arg(long, value_name = "DIR", conflicts_with_all = [
         "config", "force", "n", "phi", "alpha", "size_ratio", "big_fraction", "ke", "kd",
         "dissipation", "dynamics", "shear_rate", "strain", "steps", "dt", "transient",
-        "sample_every", "snapshot_every", "checkpoint_every", "seed", "backend", "threads", "out",
+        "sample_every", "snapshot_every", "checkpoint_every", "seed", "init", "backend", "threads", "out",
         "relax_p_stop", "relax_time_max", "fit_p_min", "fit_p_max",
     ])]
     pub resume: Option<PathBuf>,
@@ -215,6 +220,11 @@ pub struct RunArgs {
     /// Seed [1].
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Start from FILE instead of a random state: the last frame of an extended XYZ file
+    /// (spherojam, OVITO, ASE) or the final state of a finished run directory; n, phi, the box
+    /// and the strain come from it, and --strain is sheared on from there.
+    #[arg(long, value_name = "FILE")]
+    pub init: Option<PathBuf>,
     /// Force backend: serial, rayon, simd, rayon-simd or auto (times each on the run's state) [auto].
     #[arg(long)]
     pub backend: Option<String>,
@@ -308,6 +318,9 @@ impl RunArgs {
         if let Some(o) = &self.out {
             c.out = o.display().to_string();
         }
+        if let Some(i) = &self.init {
+            c.init = Some(std::path::absolute(i).unwrap_or(i.clone()).display().to_string());
+        }
         if c.strain.is_none() && c.steps.is_none() {
             c.strain = Some(DEFAULT_STRAIN);
         }
@@ -343,6 +356,8 @@ pub struct Resolved {
     pub checkpoint: CheckpointEvery,
     /// Output directory.
     pub out: PathBuf,
+    /// The starting state of `init`, read and checked.
+    pub init: Option<std::sync::Arc<crate::init::InitState>>,
 }
 
 /// Keys that are TOML keys only (no flag).
@@ -557,8 +572,20 @@ impl RunConfig {
             }
         }
         let model = Model { k_e: c.ke, k_d: c.kd, dissipation };
-        let (table, boxx, _) =
+        let (table, mut boxx, _) =
             mixture.build(c.shear_rate).map_err(|e| CliError::Input(e.to_string()))?;
+        let mut c = c.clone();
+        let init = match &c.init {
+            Some(path) => {
+                let init = crate::init::read(Path::new(path))?;
+                let phi = init.check(&table)?;
+                (c.n, c.phi, mixture.n, mixture.phi) =
+                    (init.state.len(), phi, init.state.len(), phi);
+                boxx = init.boxx(c.shear_rate)?;
+                Some(std::sync::Arc::new(init))
+            }
+            None => None,
+        };
         let cutoff = 2.0 * table.max_bounding_radius() + c.skin;
         boxx.check_cutoff(cutoff, table.max_bounding_radius())
             .map_err(|e| CliError::Input(e.to_string()))?;
@@ -569,15 +596,17 @@ impl RunConfig {
                 c.dt, c.ke, c.kd
             )));
         }
+        let out = PathBuf::from(&c.out);
         Ok(Resolved {
-            config: RunConfig { transient: Some(transient), ..c.clone() },
+            config: RunConfig { transient: Some(transient), ..c },
             protocol,
             mixture,
             model,
             dynamics,
             shear_steps,
             checkpoint,
-            out: PathBuf::from(&c.out),
+            out,
+            init,
         })
     }
 }

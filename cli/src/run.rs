@@ -14,7 +14,7 @@ use crate::summary::{Table, summarize};
 use crate::xyz;
 use indicatif::{ProgressBar, ProgressStyle};
 use spherojam_backends::BackendKind;
-use spherojam_core::force::SerialBackend;
+use spherojam_core::force::{SerialBackend, System};
 use spherojam_core::neighbor::NeighborList;
 use spherojam_core::observe::Sample;
 use spherojam_core::setup::sheared_mixture;
@@ -193,6 +193,7 @@ pub fn run(protocol: Protocol, args: &RunArgs) -> Result<(), CliError> {
         None => {
             let res = args.resolve()?.validate(protocol)?;
             let dir = res.out.clone();
+            check_init(&res)?;
             prepare_dir(&dir, args.force)?;
             (res, dir, None)
         }
@@ -223,6 +224,7 @@ pub fn run_point(res: &Resolved, quiet: bool, share: usize) -> Result<(), CliErr
         let ck = load_matching(res, dir)?;
         execute(res, dir, Some(ck), quiet, share)
     } else {
+        check_init(res)?;
         prepare_dir(dir, true)?;
         execute(res, dir, None, quiet, share)
     }
@@ -271,6 +273,47 @@ fn prepare_dir(dir: &Path, force: bool) -> Result<(), CliError> {
     })
 }
 
+/// The simulation of a run at its start: the random state of its seed, or its `init` state.
+fn simulation(res: &Resolved) -> Result<Simulation, CliError> {
+    let c = &res.config;
+    let (sys, state) = match &res.init {
+        Some(init) => {
+            let (species, _, _) =
+                res.mixture.build(c.shear_rate).map_err(|e| CliError::Input(e.to_string()))?;
+            let boxx = init.boxx(c.shear_rate)?;
+            let state = init.start(&boxx);
+            (System { species, boxx, model: res.model }, state)
+        }
+        None => sheared_mixture(&res.mixture, res.model, c.shear_rate, c.seed)
+            .map_err(|e| CliError::Input(e.to_string()))?,
+    };
+    Simulation::new(
+        sys,
+        state,
+        NeighborList::new(c.skin),
+        Box::new(SerialBackend::new()),
+        c.dt,
+        res.dynamics,
+    )
+    .map_err(|e| CliError::Input(e.to_string()))
+}
+
+/// Refuses an `init` state with a pair beyond the overlap guard (before anything is written).
+fn check_init(res: &Resolved) -> Result<(), CliError> {
+    let Some(init) = &res.init else { return Ok(()) };
+    let mut sim = simulation(res)?;
+    let (_, t) = sim.forces();
+    if t.max_overlap > 1.0 - spherojam_core::simulation::MIN_MU {
+        let (i, j) = t.deepest_pair;
+        return Err(CliError::Input(format!(
+            "init: {}: particles {i} and {j} overlap too deeply (mu = {:.3e}) for soft spheroids of this run's sizes: check alpha and size_ratio",
+            init.source.display(),
+            1.0 - t.max_overlap
+        )));
+    }
+    Ok(())
+}
+
 fn execute(
     res: &Resolved,
     dir: &Path,
@@ -282,17 +325,7 @@ fn execute(
     // Threads change the speed only, never the results, so they are not part of run.toml's
     // configuration when shared out by a sweep.
     let threads = if c.threads == 0 { share } else { c.threads };
-    let (sys, state) = sheared_mixture(&res.mixture, res.model, c.shear_rate, c.seed)
-        .map_err(|e| CliError::Input(e.to_string()))?;
-    let mut sim = Simulation::new(
-        sys,
-        state,
-        NeighborList::new(c.skin),
-        Box::new(SerialBackend::new()),
-        c.dt,
-        res.dynamics,
-    )
-    .map_err(|e| CliError::Input(e.to_string()))?;
+    let mut sim = simulation(res)?;
     let backend = choose_backend(&mut sim, &c.backend, threads, quiet);
     let config_toml = toml::to_string(&res.config).expect("config serialises");
     let ts_path: PathBuf = dir.join(TIMESERIES);

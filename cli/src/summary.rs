@@ -103,12 +103,15 @@ fn ratio(a: &[f64], b: &[f64]) -> BlockEstimate {
     BlockEstimate { mean: r, error: e.error / mb.abs(), block_size: e.block_size, blocks: e.blocks }
 }
 
-/// Computes the summary. `transient`: strain skipped; relax fit window `(p_min, p_max)`.
+/// Computes the summary. `transient`: strain skipped from the first row's (a run started from a
+/// sheared state begins at its strain); relax fit window `(p_min, p_max)`.
 pub fn summarize(table: &Table, protocol: &str, transient: f64, fit: Option<(f64, f64)>) -> Value {
     let rate_col = table.column("shear_rate", &(0..table.len()).collect::<Vec<_>>());
     let strain_col = table.column("strain", &(0..table.len()).collect::<Vec<_>>());
-    let steady: Vec<usize> =
-        (0..table.len()).filter(|&r| rate_col[r] > 0.0 && strain_col[r] >= transient).collect();
+    let s0 = strain_col.first().copied().unwrap_or(0.0);
+    let steady: Vec<usize> = (0..table.len())
+        .filter(|&r| rate_col[r] > 0.0 && strain_col[r] - s0 >= transient)
+        .collect();
     let mut q = Map::new();
     let gamma = steady.first().map(|&r| rate_col[r]).unwrap_or(0.0);
     if steady.len() >= 4 {

@@ -12,7 +12,10 @@
 //!   masses, velocities, angular velocities, orientations and species;
 //! * corrupt checkpoints and truncated outputs are detected (exit 2); an existing run
 //!   directory is never overwritten without `--force`;
-//! * `relax` fits a relaxation time.
+//! * `relax` fits a relaxation time;
+//! * `--init` starts from the final state of a run bit for bit (box, strain, particles), from
+//!   a foreign extended XYZ file with its columns in any order and without velocities (then
+//!   on the affine flow), and refuses files that do not fit (exit 2, one line, no files).
 
 use spherojam_cli::checkpoint;
 use spherojam_cli::config::{RunConfig, parse_config};
@@ -200,6 +203,140 @@ fn snapshots_read_right_in_ase_and_ovito() {
     let out = String::from_utf8_lossy(&o.stdout);
     eprintln!("{out}");
     assert!(o.status.success(), "{out}{}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
+fn init_starts_from_a_state_and_refuses_files_that_do_not_fit() {
+    let root = scratch("init");
+    let a = root.join("a");
+    assert!(bin().arg("shear").args(SMALL).arg("--out").arg(&a).status().unwrap().success());
+    // Zero steps from A: the final frame is the start, which must be A's final state.
+    let b = root.join("b");
+    let st = bin()
+        .args(["shear", "--steps", "0", "--shear-rate", "1e-2", "--quiet", "--init"])
+        .arg(&a)
+        .arg("--out")
+        .arg(&b)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let fa = xyz::parse(&String::from_utf8(read(&a.join("snapshots.xyz"))).unwrap()).unwrap();
+    let fb = xyz::parse(&String::from_utf8(read(&b.join("snapshots.xyz"))).unwrap()).unwrap();
+    let (fa, fb) = (fa.last().unwrap(), fb.last().unwrap());
+    assert_eq!(fa.state, fb.state, "the start is not A's final state");
+    assert_eq!(fa.lattice, fb.lattice, "the box or its offset differs");
+    let toml = String::from_utf8(read(&b.join("run.toml"))).unwrap();
+    assert!(toml.contains(&format!("init = \"{}\"", a.display())), "{toml}");
+    assert!(toml.contains("n = 64\n"), "{toml}");
+    // A foreign file: columns in another order, no velocities, no shapes.
+    let frame = &fa;
+    let mut text = format!(
+        "{}\nProperties=pos:R:3:species:S:1:Orientation:R:4 Lattice=\"{} {} {} {} {} {} {} {} {}\" pbc=\"T T T\"\n",
+        frame.state.len(),
+        frame.lattice[0],
+        frame.lattice[1],
+        frame.lattice[2],
+        frame.lattice[3],
+        frame.lattice[4],
+        frame.lattice[5],
+        frame.lattice[6],
+        frame.lattice[7],
+        frame.lattice[8],
+    );
+    for i in 0..frame.state.len() {
+        let (p, q) = (frame.state.pos[i], frame.state.quat[i]);
+        text += &format!(
+            "{:e} {:e} {:e} {} {:e} {:e} {:e} {:e}\n",
+            p.x,
+            p.y,
+            p.z,
+            xyz::species_name(frame.state.species[i]),
+            q.x,
+            q.y,
+            q.z,
+            q.w
+        );
+    }
+    let foreign = root.join("foreign.xyz");
+    std::fs::write(&foreign, &text).unwrap();
+    let c = root.join("c");
+    let st = bin()
+        .args(["shear", "--steps", "0", "--shear-rate", "1e-2", "--quiet", "--init"])
+        .arg(&foreign)
+        .arg("--out")
+        .arg(&c)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let fc = xyz::parse(&String::from_utf8(read(&c.join("snapshots.xyz"))).unwrap()).unwrap();
+    let fc = fc.last().unwrap();
+    assert_eq!(fc.state.pos, frame.state.pos);
+    for (v, p) in fc.state.vel.iter().zip(&fc.state.pos) {
+        assert_eq!((v.x, v.y, v.z), (1e-2 * p.y, 0.0, 0.0), "not on the affine flow");
+    }
+    // Files that do not fit.
+    let lines: Vec<&str> = text.lines().collect();
+    let edit = |k: usize, f: &dyn Fn(&str) -> String| {
+        let mut l: Vec<String> = lines.iter().map(|s| s.to_string()).collect();
+        l[k] = f(&l[k]);
+        l.join("\n") + "\n"
+    };
+    let overlap = {
+        let first = lines[2].split_whitespace().take(3).collect::<Vec<_>>().join(" ");
+        edit(3, &|l: &str| {
+            let rest: Vec<&str> = l.split_whitespace().skip(3).collect();
+            format!("{first} {}", rest.join(" "))
+        })
+    };
+    let cases: Vec<(String, &str)> = vec![
+        (text.replace("pos:R:3:", "where:R:3:"), "no column pos:R:3"),
+        (edit(2, &|l: &str| format!("-1{}", &l[l.find(' ').unwrap()..])), "outside the cell"),
+        (text.replace(" small ", " huge "), "species huge is not small, big or typeK"),
+        (
+            edit(4, &|l: &str| l.replace(" big ", " type7 ").replace(" small ", " type7 ")),
+            "this run has 2 species",
+        ),
+        (text.replacen("64\n", "65\n", 1), "truncated frame"),
+        (overlap, "overlap too deeply"),
+        ("garbage\n".into(), "expected a particle count"),
+    ];
+    for (k, (content, needle)) in cases.iter().enumerate() {
+        let f = root.join(format!("bad{k}.xyz"));
+        std::fs::write(&f, content).unwrap();
+        let out = root.join(format!("bad{k}.out"));
+        let o = bin()
+            .args(["shear", "--quiet", "--init"])
+            .arg(&f)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{needle}: {err}");
+        assert!(err.contains(needle), "{err:?} lacks {needle:?}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+        assert!(!out.exists(), "{needle}: wrote {}", out.display());
+    }
+    // A shape that is not the run's, and a run directory that has not finished.
+    let o = bin()
+        .args(["shear", "--quiet", "--alpha", "1.5", "--init"])
+        .arg(&a)
+        .arg("--out")
+        .arg(root.join("shape"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("has semi-axes"));
+    std::fs::create_dir_all(root.join("empty")).unwrap();
+    let o = bin()
+        .args(["shear", "--quiet", "--init"])
+        .arg(root.join("empty"))
+        .arg("--out")
+        .arg(root.join("e"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("is not a finished run"));
 }
 
 #[test]

@@ -1,0 +1,186 @@
+//! Starting a run from a state on disk (`--init FILE`, TOML key `init`): the last frame of an
+//! extended XYZ file (written by spherojam, OVITO or ASE; see [`crate::xyz::parse`]) or the
+//! final state of a finished run directory (the last frame of its `snapshots.xyz`, which is
+//! that state bit for bit). The particle count, the box, the strain and the packing fraction
+//! come from the file; the species must be the run's (`small`, `big`, `typeK`) with the run's
+//! semi-axes. Particles without velocities start on the affine flow.
+
+use crate::error::CliError;
+use crate::xyz;
+use spherojam_core::Vec3;
+use spherojam_core::lees_edwards::LeesEdwards;
+use spherojam_core::species::SpeciesTable;
+use spherojam_core::state::State;
+use std::path::{Path, PathBuf};
+
+/// A starting state read from a file.
+#[derive(Clone, Debug, PartialEq)]
+pub struct InitState {
+    /// Where it was read from (a file or a run directory).
+    pub source: PathBuf,
+    /// Box lengths `(L_x, L_y, L_z)`.
+    pub lengths: Vec3,
+    /// Strain of the frame (its `Strain` key, else `LE_offset / L_y` from the cell).
+    pub strain: f64,
+    /// Particles.
+    pub state: State,
+    /// Semi-axes per particle (zero where the file has none).
+    pub shapes: Vec<Vec3>,
+    /// Whether the file had velocities (else the run puts them on the affine flow).
+    pub has_velocities: bool,
+}
+
+/// The text of the last frame of an extended XYZ text (frames are skipped by their counts,
+/// so a long trajectory is not parsed whole).
+fn last_frame(text: &str) -> Result<&str, String> {
+    let mut rest = text;
+    let mut last = None;
+    let mut line_no = 1;
+    while !rest.trim().is_empty() {
+        let start = rest;
+        let (count, _) = rest.split_once('\n').unwrap_or((rest, ""));
+        let n: usize = count
+            .trim()
+            .parse()
+            .map_err(|_| format!("line {line_no}: expected a particle count, got {count:?}"))?;
+        for _ in 0..n + 2 {
+            rest = rest.split_once('\n').map(|(_, r)| r).ok_or("truncated frame")?;
+        }
+        if n == 0 {
+            return Err(format!("line {line_no}: a frame without particles"));
+        }
+        line_no += n + 2;
+        last = Some(&start[..start.len() - rest.len()]);
+    }
+    last.ok_or_else(|| "no frame in the file".into())
+}
+
+/// Reads the starting state of `path` (module doc).
+pub fn read(path: &Path) -> Result<InitState, CliError> {
+    let file = if path.is_dir() {
+        if !path.join(crate::run::SUMMARY).exists() {
+            return Err(CliError::Input(format!(
+                "init: {} is not a finished run (no summary.json): finish it first with --resume, or give a snapshot file",
+                path.display()
+            )));
+        }
+        path.join(crate::run::SNAPSHOTS)
+    } else {
+        path.to_path_buf()
+    };
+    let text = std::fs::read_to_string(&file)
+        .map_err(|source| CliError::Read { path: file.clone(), source })?;
+    let bad = |why: String| {
+        CliError::Input(format!("init: {}: {why} (expected an extended XYZ frame)", file.display()))
+    };
+    let frame = xyz::parse(last_frame(&text).map_err(bad)?).map_err(bad)?.pop().expect("a frame");
+    let l = frame.lattice;
+    if l[1] != 0.0 || l[2] != 0.0 || l[5] != 0.0 || l[6] != 0.0 || l[7] != 0.0 {
+        return Err(bad(format!(
+            "the cell must be a1 = (L_x, 0, 0), a2 = (offset, L_y, 0), a3 = (0, 0, L_z), got Lattice {l:?}"
+        )));
+    }
+    let lengths = Vec3::new(l[0], l[4], l[8]);
+    let key = |k: &str| frame.keys.iter().find(|(n, _)| n == k).map(|(_, v)| v.clone());
+    let strain = match key("Strain") {
+        Some(s) => s.parse().map_err(|_| bad(format!("Strain={s} is not a number")))?,
+        None => l[3] / l[4],
+    };
+    let has_velocities = {
+        let props = text.lines().nth(1).unwrap_or_default();
+        props.contains("velo:R:3") || props.contains("momenta:R:3")
+    };
+    Ok(InitState {
+        source: path.to_path_buf(),
+        lengths,
+        strain,
+        state: frame.state,
+        shapes: frame.shapes,
+        has_velocities,
+    })
+}
+
+impl InitState {
+    /// Checks the state against the run's species table and returns its packing fraction.
+    pub fn check(&self, table: &SpeciesTable) -> Result<f64, CliError> {
+        let src = self.source.display();
+        let l = self.lengths;
+        if !(l.min() > 0.0 && l.iter().all(|x| x.is_finite())) {
+            return Err(CliError::Input(format!("init: {src}: box lengths {l:?} must be > 0")));
+        }
+        if self.state.len() < 2 {
+            return Err(CliError::Input(format!("init: {src}: fewer than 2 particles")));
+        }
+        let mut volume = 0.0;
+        for (i, (&s, p)) in self.state.species.iter().zip(&self.state.pos).enumerate() {
+            let sp = table.species.get(s as usize).ok_or_else(|| {
+                CliError::Input(format!(
+                    "init: {src}: particle {i} is of species {}, but this run has {} species",
+                    xyz::species_name(s),
+                    table.species.len()
+                ))
+            })?;
+            let sh = &sp.shape;
+            let want = Vec3::new(sh.a, sh.b, sh.c);
+            let got = self.shapes[i];
+            if got != Vec3::zeros() && (got - want).norm() > 1e-9 * want.norm() {
+                return Err(CliError::Input(format!(
+                    "init: {src}: particle {i} ({}) has semi-axes {:?}, this run's {} species {:?}: give the file's alpha and size_ratio (or small_axes and big_axes)",
+                    xyz::species_name(s),
+                    [got.x, got.y, got.z],
+                    xyz::species_name(s),
+                    [want.x, want.y, want.z]
+                )));
+            }
+            let inside = (0..3).all(|k| p[k] >= 0.0 && p[k] < l[k]);
+            if !inside {
+                return Err(CliError::Input(format!(
+                    "init: {src}: particle {i} at {:?} is outside the cell [0, L) = [0, {:?}): wrap the positions into the cell first",
+                    [p.x, p.y, p.z],
+                    [l.x, l.y, l.z]
+                )));
+            }
+            volume += sh.volume();
+        }
+        let q = &self.state.quat;
+        if let Some(i) = q.iter().position(|q| (norm2(q) - 1.0).abs() > 1e-6) {
+            return Err(CliError::Input(format!(
+                "init: {src}: the orientation of particle {i} is not a unit quaternion"
+            )));
+        }
+        Ok(volume / (l.x * l.y * l.z))
+    }
+
+    /// The box at the frame's strain, for shear rate `rate`.
+    pub fn boxx(&self, rate: f64) -> Result<LeesEdwards, CliError> {
+        let mut b = LeesEdwards::new(self.lengths, rate)
+            .map_err(|e| CliError::Input(format!("init: {}: {e}", self.source.display())))?;
+        b.set_strain(self.strain);
+        Ok(b)
+    }
+
+    /// The starting state: the file's, normalised quaternions, and velocities on the affine
+    /// flow of `boxx` where the file had none.
+    pub fn start(&self, boxx: &LeesEdwards) -> State {
+        let mut s = self.state.clone();
+        // Unit quaternions as written (spherojam's own frames) are kept bit for bit.
+        for q in &mut s.quat {
+            if (norm2(q) - 1.0).abs() > 1e-14 {
+                *q = q.normalized();
+            }
+        }
+        if !self.has_velocities {
+            for (v, p) in s.vel.iter_mut().zip(&s.pos) {
+                *v = boxx.flow_velocity(p.y);
+            }
+            for w in &mut s.omega {
+                *w = Vec3::new(0.0, 0.0, -0.5 * boxx.shear_rate);
+            }
+        }
+        s
+    }
+}
+
+fn norm2(q: &spherojam_core::Quat) -> f64 {
+    q.w * q.w + q.x * q.x + q.y * q.y + q.z * q.z
+}
