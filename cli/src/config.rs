@@ -152,10 +152,11 @@ pub struct RunArgs {
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Continue the run in DIR from its last checkpoint, with the configuration of
-    /// DIR/run.toml (only --quiet may be given besides).
+    /// DIR/run.toml (only --quiet may be given besides, and --strain X, with --transient, to
+    /// extend a shear run to the larger strain X, as if it had been run there directly).
     #[arg(long, value_name = "DIR", conflicts_with_all = [
         "config", "force", "n", "phi", "alpha", "size_ratio", "big_fraction", "ke", "kd",
-        "dissipation", "dynamics", "shear_rate", "strain", "steps", "dt", "transient",
+        "dissipation", "dynamics", "shear_rate", "steps", "dt",
         "sample_every", "snapshot_every", "checkpoint_every", "seed", "init", "backend", "threads", "out",
         "relax_p_stop", "relax_time_max", "fit_p_min", "fit_p_max",
     ])]

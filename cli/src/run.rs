@@ -188,6 +188,10 @@ pub fn run(protocol: Protocol, args: &RunArgs) -> Result<(), CliError> {
             let mut res = cfg.validate(protocol)?;
             res.out = dir.clone();
             let ck = load_matching(&res, dir)?;
+            if args.strain.is_some() || args.transient.is_some() {
+                let res = extended(&res, args, dir)?;
+                return execute(&res, dir, Some(ck), args.quiet, 0, true);
+            }
             (res, dir.clone(), Some(ck))
         }
         None => {
@@ -198,7 +202,41 @@ pub fn run(protocol: Protocol, args: &RunArgs) -> Result<(), CliError> {
             (res, dir, None)
         }
     };
-    execute(&res, &dir, resume, args.quiet, 0)
+    execute(&res, &dir, resume, args.quiet, 0, false)
+}
+
+/// The configuration of the shear run `res` extended to `--strain X`: what a run given X
+/// from the start would have had (its transient a fifth of X if it was a fifth of the old
+/// strain, unless `--transient` says otherwise).
+fn extended(res: &Resolved, args: &RunArgs, dir: &Path) -> Result<Resolved, CliError> {
+    let d = dir.display();
+    let old = &res.config;
+    if res.protocol != Protocol::Shear {
+        return Err(CliError::Input(format!(
+            "{d} is a relax run: only shear runs are extended (branch a new run with --init {d})"
+        )));
+    }
+    let (Some(x), Some(s)) = (args.strain, old.strain) else {
+        return Err(CliError::Input(format!(
+            "extend {d} with --strain X larger than its strain (runs given a number of steps are not extended)"
+        )));
+    };
+    if !(x > s) {
+        return Err(CliError::Input(format!(
+            "--strain {x} does not extend {d}: give a strain larger than its {s}"
+        )));
+    }
+    let total = |r: &Resolved| r.shear_steps as f64 * r.config.shear_rate * r.config.dt;
+    let was_default = old.transient == Some(0.2 * total(res));
+    let transient = match args.transient {
+        Some(t) => Some(t),
+        None if was_default => None,
+        None => old.transient,
+    };
+    let cfg = RunConfig { strain: Some(x), transient, ..old.clone() };
+    let mut new = cfg.validate(Protocol::Shear)?;
+    new.out = dir.to_path_buf();
+    Ok(new)
 }
 
 /// The newest checkpoint of `dir`, checked against the configuration.
@@ -222,11 +260,11 @@ pub fn run_point(res: &Resolved, quiet: bool, share: usize) -> Result<(), CliErr
     let has_ck = dir.join(checkpoint::LATEST).exists() || dir.join(checkpoint::PREVIOUS).exists();
     if has_ck && dir.join(RUN_TOML).exists() {
         let ck = load_matching(res, dir)?;
-        execute(res, dir, Some(ck), quiet, share)
+        execute(res, dir, Some(ck), quiet, share, false)
     } else {
         check_init(res)?;
         prepare_dir(dir, true)?;
-        execute(res, dir, None, quiet, share)
+        execute(res, dir, None, quiet, share, false)
     }
 }
 
@@ -314,12 +352,16 @@ fn check_init(res: &Resolved) -> Result<(), CliError> {
     Ok(())
 }
 
+/// Runs (or continues) the run `res` in `dir`. `extend`: `resume` is the final checkpoint of
+/// a shear run that `res` takes to a larger strain; its closing row and frame (which a longer
+/// run does not write) are cut off and it goes on.
 fn execute(
     res: &Resolved,
     dir: &Path,
     resume: Option<Checkpoint>,
     quiet: bool,
     share: usize,
+    extend: bool,
 ) -> Result<(), CliError> {
     let c = &res.config;
     // Threads change the speed only, never the results, so they are not part of run.toml's
@@ -331,8 +373,22 @@ fn execute(
     let ts_path: PathBuf = dir.join(TIMESERIES);
     let sn_path: PathBuf = dir.join(SNAPSHOTS);
     let (mut ts, mut sn) = match resume {
-        Some(ck) => {
+        Some(mut ck) => {
             ck.check_fits(sim.state.len(), sim.sys.species.species.len(), dir)?;
+            if extend {
+                // In an order that a kill at any point leaves resumable: without the summary
+                // the old run is "interrupted" (its finished checkpoint rewrites the summary);
+                // then the new configuration in the checkpoint, then in run.toml.
+                let summary = dir.join(SUMMARY);
+                if summary.exists() {
+                    std::fs::remove_file(&summary).map_err(werr(&summary))?;
+                }
+                ck.finished = false;
+                ck.config_toml = config_toml.clone();
+                checkpoint::save(dir, &ck)?;
+                std::fs::write(dir.join(RUN_TOML), run_toml(res, backend))
+                    .map_err(werr(&dir.join(RUN_TOML)))?;
+            }
             if ck.finished {
                 // Killed after the last checkpoint: only the summary may be missing.
                 if !dir.join(SUMMARY).exists() {
@@ -369,6 +425,8 @@ fn execute(
     let mut last_ck_step = sim.step;
     let mut last_ck_time = Instant::now();
     let mut first = true;
+    // Length of timeseries.csv before a closing row off the sampling schedule (0: none).
+    let mut ts_base = 0;
     let fail = |e: spherojam_core::simulation::SimError| {
         CliError::Input(format!("{e}; the last good checkpoint is in {}", dir.display()))
     };
@@ -399,6 +457,10 @@ fn execute(
             sim.stop_shear();
         }
         let mut stop = step >= max_steps;
+        if stop && step % c.sample_every != 0 {
+            ts.flush().map_err(werr(&ts_path))?;
+            ts_base = ts.get_ref().metadata().map_err(werr(&ts_path))?.len();
+        }
         if step % c.sample_every == 0 || stop {
             let s = sim.sample();
             write_row(&mut ts, &s).map_err(werr(&ts_path))?;
@@ -417,6 +479,8 @@ fn execute(
         sim.step().map_err(fail)?;
     }
     // The final state as the last frame (unless it was just written).
+    sn.flush().map_err(werr(&sn_path))?;
+    let sn_base = sn.get_ref().metadata().map_err(werr(&sn_path))?.len();
     if c.snapshot_every == 0 || sim.step % c.snapshot_every != 0 {
         sn.write_all(xyz::frame(&sim.sys, &sim.state, sim.time, sim.step).as_bytes())
             .map_err(werr(&sn_path))?;
@@ -424,10 +488,13 @@ fn execute(
     ts.flush().map_err(werr(&ts_path))?;
     sn.flush().map_err(werr(&sn_path))?;
     progress.finish();
+    // The lengths without the closing row and frame that a longer run would not have written
+    // here (an extension cuts them off).
+    let ts_len = std::fs::metadata(&ts_path).map_err(werr(&ts_path))?.len();
     let ck = Checkpoint {
         config_toml,
-        timeseries_len: std::fs::metadata(&ts_path).map_err(werr(&ts_path))?.len(),
-        snapshots_len: std::fs::metadata(&sn_path).map_err(werr(&sn_path))?.len(),
+        timeseries_len: if ts_base > 0 { ts_base } else { ts_len },
+        snapshots_len: sn_base,
         finished: true,
         snap: sim.snapshot(),
     };

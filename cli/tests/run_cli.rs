@@ -13,6 +13,10 @@
 //! * corrupt checkpoints and truncated outputs are detected (exit 2); an existing run
 //!   directory is never overwritten without `--force`;
 //! * `relax` fits a relaxation time;
+//! * `--resume DIR --strain X` extends a finished shear run to X with `timeseries.csv`,
+//!   `snapshots.xyz` and `summary.json` identical byte for byte to a run that went to X
+//!   directly (also when the first run ended off the sampling schedule), and refuses a smaller
+//!   strain or a relax run;
 //! * `--init` starts from the final state of a run bit for bit (box, strain, particles), from
 //!   a foreign extended XYZ file with its columns in any order and without velocities (then
 //!   on the affine flow), and refuses files that do not fit (exit 2, one line, no files).
@@ -203,6 +207,88 @@ fn snapshots_read_right_in_ase_and_ovito() {
     let out = String::from_utf8_lossy(&o.stdout);
     eprintln!("{out}");
     assert!(o.status.success(), "{out}{}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
+fn extended_run_equals_the_direct_run_byte_for_byte() {
+    let root = scratch("extend");
+    let args = |strain: &'static str| {
+        vec![
+            "--n",
+            "64",
+            "--phi",
+            "0.6",
+            "--shear-rate",
+            "1e-2",
+            "--strain",
+            strain,
+            // 500 steps to 0.25: not a multiple of 30 (a closing row off the schedule).
+            "--sample-every",
+            "30",
+            "--snapshot-every",
+            "200",
+            "--quiet",
+        ]
+    };
+    let (direct, ext) = (root.join("direct"), root.join("ext"));
+    let run = |a: Vec<&str>, out: &Path| {
+        assert!(bin().arg("shear").args(a).arg("--out").arg(out).status().unwrap().success())
+    };
+    run(args("0.5"), &direct);
+    run(args("0.25"), &ext);
+    let o =
+        bin().args(["shear", "--quiet", "--strain", "0.5", "--resume"]).arg(&ext).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in ["timeseries.csv", "snapshots.xyz", "summary.json"] {
+        assert!(read(&direct.join(f)) == read(&ext.join(f)), "{f} differs from the direct run");
+    }
+    let toml = |p: &Path| {
+        without_start_time(p)
+            .lines()
+            .filter(|l| !l.starts_with("out ="))
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    assert_eq!(toml(&direct.join("run.toml")), toml(&ext.join("run.toml")));
+    // A strain that does not extend, and a relax run.
+    let o =
+        bin().args(["shear", "--quiet", "--strain", "0.4", "--resume"]).arg(&ext).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("does not extend"));
+    assert!(
+        read(&direct.join("summary.json")) == read(&ext.join("summary.json")),
+        "a refusal changed the run"
+    );
+    let relax = root.join("relax");
+    assert!(
+        bin()
+            .args([
+                "relax",
+                "--n",
+                "64",
+                "--phi",
+                "0.6",
+                "--shear-rate",
+                "1e-2",
+                "--strain",
+                "0.05",
+                "--relax-time-max",
+                "5",
+                "--quiet",
+                "--out"
+            ])
+            .arg(&relax)
+            .status()
+            .unwrap()
+            .success()
+    );
+    let o = bin()
+        .args(["relax", "--quiet", "--strain", "0.5", "--resume"])
+        .arg(&relax)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("only shear runs are extended"));
 }
 
 #[test]
@@ -595,7 +681,7 @@ const BAD: &[(&[&str], &str)] = &[
     (&["--bogus"], "unexpected argument"),
     (&["--config", "/nonexistent/run.toml"], "cannot read /nonexistent/run.toml"),
     (&["--resume", "/nonexistent/run"], "cannot read /nonexistent/run/run.toml"),
-    (&["--resume", "/nonexistent/run", "--strain", "5"], "cannot be used with"),
+    (&["--resume", "/nonexistent/run", "--dt", "0.01"], "cannot be used with"),
 ];
 
 #[test]
