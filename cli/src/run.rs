@@ -221,7 +221,7 @@ fn extended(res: &Resolved, args: &RunArgs, dir: &Path) -> Result<Resolved, CliE
             "extend {d} with --strain X larger than its strain (runs given a number of steps are not extended)"
         )));
     };
-    if !(x > s) {
+    if x.partial_cmp(&s) != Some(std::cmp::Ordering::Greater) {
         return Err(CliError::Input(format!(
             "--strain {x} does not extend {d}: give a strain larger than its {s}"
         )));
