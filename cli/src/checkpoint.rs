@@ -6,7 +6,8 @@
 //! configuration (TOML text), the byte lengths of the output files at the checkpoint, the run
 //! counters, every bit of the state and the neighbour list, and the forces the next step
 //! starts from (version 2; inertial runs evaluate them with predicted velocities, so they are
-//! part of the state).
+//! part of the state), and the length of the GSD trajectory's frames (version 3; version 2
+//! files are read with none).
 
 use crate::error::CliError;
 use spherojam_core::force::{ForceOutput, ForceTotals};
@@ -19,7 +20,7 @@ use std::path::{Path, PathBuf};
 
 const MAGIC: &[u8; 8] = b"SPHJCKPT";
 /// Format version of the checkpoint files.
-pub const VERSION: u32 = 2;
+pub const VERSION: u32 = 3;
 /// File name of the newest checkpoint.
 pub const LATEST: &str = "checkpoint.bin";
 /// File name of the one before.
@@ -34,6 +35,8 @@ pub struct Checkpoint {
     pub timeseries_len: u64,
     /// Byte length of `snapshots.xyz`.
     pub snapshots_len: u64,
+    /// End of the frames of `trajectory.gsd` ([`crate::gsd::Trajectory::data_end`]; 0: none).
+    pub trajectory_len: u64,
     /// Whether the run had finished.
     pub finished: bool,
     /// Simulation snapshot.
@@ -136,6 +139,7 @@ pub fn encode(c: &Checkpoint) -> Vec<u8> {
     w.bytes(c.config_toml.as_bytes());
     w.u64(c.timeseries_len);
     w.u64(c.snapshots_len);
+    w.u64(c.trajectory_len);
     w.u64(c.finished as u64);
     let s = &c.snap;
     w.u64(s.step);
@@ -197,7 +201,7 @@ pub fn decode(data: &[u8], what: &Path) -> Result<Checkpoint, CliError> {
         return Err(bad("not a spherojam checkpoint"));
     }
     let version = u32::from_le_bytes(data[8..12].try_into().unwrap());
-    if version != VERSION {
+    if !(2..=VERSION).contains(&version) {
         return Err(CliError::Input(format!(
             "checkpoint {} has format version {version}; this spherojam reads version {VERSION}",
             what.display()
@@ -219,6 +223,7 @@ pub fn decode(data: &[u8], what: &Path) -> Result<Checkpoint, CliError> {
         let config_toml = String::from_utf8(r.take(n)?.to_vec()).ok()?;
         let timeseries_len = r.u64()?;
         let snapshots_len = r.u64()?;
+        let trajectory_len = if version >= 3 { r.u64()? } else { 0 };
         let finished = r.u64()? != 0;
         let step = r.u64()?;
         let time = r.f64()?;
@@ -288,6 +293,7 @@ pub fn decode(data: &[u8], what: &Path) -> Result<Checkpoint, CliError> {
             config_toml,
             timeseries_len,
             snapshots_len,
+            trajectory_len,
             finished,
             snap: Snapshot {
                 state: st,
@@ -355,6 +361,7 @@ mod tests {
             config_toml: String::new(),
             timeseries_len: 0,
             snapshots_len: 0,
+            trajectory_len: 0,
             finished: false,
             snap: Snapshot {
                 state: State {

@@ -79,6 +79,9 @@ pub struct RunConfig {
     pub sample_every: u64,
     /// Steps between snapshots (0: only the final state).
     pub snapshot_every: u64,
+    /// Also write the snapshots as a GSD trajectory (`trajectory.gsd`, HOOMD schema).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub gsd: bool,
     /// Checkpoint interval: a strain (`0.05`) or a wall-clock time (`90s`, `10m`, `2h`).
     pub checkpoint_every: String,
     /// Seed of the initial configuration.
@@ -127,6 +130,7 @@ impl Default for RunConfig {
             transient: None,
             sample_every: 100,
             snapshot_every: 0,
+            gsd: false,
             checkpoint_every: "10m".into(),
             seed: 1,
             init: None,
@@ -157,7 +161,7 @@ pub struct RunArgs {
     #[arg(long, value_name = "DIR", conflicts_with_all = [
         "config", "force", "n", "phi", "alpha", "size_ratio", "big_fraction", "ke", "kd",
         "dissipation", "dynamics", "shear_rate", "steps", "dt",
-        "sample_every", "snapshot_every", "checkpoint_every", "seed", "init", "backend", "threads", "out",
+        "sample_every", "snapshot_every", "gsd", "checkpoint_every", "seed", "init", "backend", "threads", "out",
         "relax_p_stop", "relax_time_max", "fit_p_min", "fit_p_max",
     ])]
     pub resume: Option<PathBuf>,
@@ -215,6 +219,10 @@ pub struct RunArgs {
     /// Steps between snapshots, 0 for the final state only [0].
     #[arg(long = "snapshot-every")]
     pub snapshot_every: Option<u64>,
+    /// Also write the snapshots as a GSD trajectory, trajectory.gsd (HOOMD-blue's schema:
+    /// HOOMD, gsd, freud, OVITO).
+    #[arg(long)]
+    pub gsd: bool,
     /// Checkpoint interval: strain (0.05) or wall-clock (90s, 10m, 2h) [10m].
     #[arg(long = "checkpoint-every")]
     pub checkpoint_every: Option<String>,
@@ -318,6 +326,9 @@ impl RunArgs {
         }
         if let Some(o) = &self.out {
             c.out = o.display().to_string();
+        }
+        if self.gsd {
+            c.gsd = true;
         }
         if let Some(i) = &self.init {
             c.init = Some(std::path::absolute(i).unwrap_or(i.clone()).display().to_string());
@@ -648,6 +659,7 @@ out = "{out}"   # run directory (never overwritten without --force)
 # transient = 0.04        # strain skipped at the start of summary.json [a fifth of the sheared strain]
 sample_every = {se}       # steps between rows of timeseries.csv
 snapshot_every = {sn}       # steps between frames of snapshots.xyz (0: final state only)
+# gsd = true             # also write the frames as trajectory.gsd (HOOMD-blue's schema)
 checkpoint_every = "{ck}"  # a strain ("0.05") or a wall-clock time ("90s", "10m", "2h")
 
 # --- execution ---

@@ -8,6 +8,7 @@ pub mod config;
 pub mod contact_cmd;
 pub mod error;
 pub mod fit_cmd;
+pub mod gsd;
 pub mod init;
 pub mod plot;
 pub mod run;

@@ -10,6 +10,7 @@
 use crate::checkpoint::{self, Checkpoint};
 use crate::config::{CheckpointEvery, Protocol, Resolved, RunArgs, RunConfig, parse_config};
 use crate::error::CliError;
+use crate::gsd::Trajectory;
 use crate::summary::{Table, summarize};
 use crate::xyz;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -32,8 +33,15 @@ pub const TIMESERIES: &str = "timeseries.csv";
 pub const SNAPSHOTS: &str = "snapshots.xyz";
 /// Summary.
 pub const SUMMARY: &str = "summary.json";
-const OURS: [&str; 6] =
-    [RUN_TOML, TIMESERIES, SNAPSHOTS, SUMMARY, checkpoint::LATEST, checkpoint::PREVIOUS];
+const OURS: [&str; 7] = [
+    RUN_TOML,
+    TIMESERIES,
+    SNAPSHOTS,
+    SUMMARY,
+    checkpoint::LATEST,
+    checkpoint::PREVIOUS,
+    crate::gsd::FILE,
+];
 
 /// The instruction set the binary was compiled for.
 pub fn instruction_set() -> &'static str {
@@ -372,6 +380,8 @@ fn execute(
     let config_toml = toml::to_string(&res.config).expect("config serialises");
     let ts_path: PathBuf = dir.join(TIMESERIES);
     let sn_path: PathBuf = dir.join(SNAPSHOTS);
+    let gsd_path: PathBuf = dir.join(crate::gsd::FILE);
+    let mut traj: Option<Trajectory> = None;
     let (mut ts, mut sn) = match resume {
         Some(mut ck) => {
             ck.check_fits(sim.state.len(), sim.sys.species.species.len(), dir)?;
@@ -401,6 +411,10 @@ fn execute(
             }
             let ts = open_append(&ts_path, ck.timeseries_len)?;
             let sn = open_append(&sn_path, ck.snapshots_len)?;
+            if c.gsd {
+                traj =
+                    Some(Trajectory::resume(&gsd_path, ck.trajectory_len, &sim.sys, &sim.state)?);
+            }
             sim.restore(ck.snap);
             (ts, sn)
         }
@@ -412,6 +426,9 @@ fn execute(
                 Sample::COLUMNS.iter().map(|(n, u)| format!("{n} [{u}]")).collect();
             writeln!(ts, "{}", header.join(",")).map_err(werr(&ts_path))?;
             let sn = BufWriter::new(File::create(&sn_path).map_err(werr(&sn_path))?);
+            if c.gsd {
+                traj = Some(Trajectory::create(&gsd_path)?);
+            }
             (ts, sn)
         }
     };
@@ -441,10 +458,14 @@ fn execute(
             sn.flush().map_err(werr(&sn_path))?;
             ts.get_ref().sync_data().map_err(werr(&ts_path))?;
             sn.get_ref().sync_data().map_err(werr(&sn_path))?;
+            if let Some(t) = &traj {
+                t.sync()?;
+            }
             let ck = Checkpoint {
                 config_toml: config_toml.clone(),
                 timeseries_len: ts.get_ref().metadata().map_err(werr(&ts_path))?.len(),
                 snapshots_len: sn.get_ref().metadata().map_err(werr(&sn_path))?.len(),
+                trajectory_len: traj.as_ref().map_or(0, Trajectory::data_end),
                 finished: false,
                 snap: sim.snapshot(),
             };
@@ -472,6 +493,9 @@ fn execute(
         if c.snapshot_every > 0 && step % c.snapshot_every == 0 {
             sn.write_all(xyz::frame(&sim.sys, &sim.state, sim.time, step).as_bytes())
                 .map_err(werr(&sn_path))?;
+            if let Some(t) = &mut traj {
+                t.append(&sim.sys, &sim.state, step, sim.time)?;
+            }
         }
         if stop {
             break;
@@ -481,9 +505,16 @@ fn execute(
     // The final state as the last frame (unless it was just written).
     sn.flush().map_err(werr(&sn_path))?;
     let sn_base = sn.get_ref().metadata().map_err(werr(&sn_path))?.len();
+    let traj_base = traj.as_ref().map_or(0, Trajectory::data_end);
     if c.snapshot_every == 0 || sim.step % c.snapshot_every != 0 {
         sn.write_all(xyz::frame(&sim.sys, &sim.state, sim.time, sim.step).as_bytes())
             .map_err(werr(&sn_path))?;
+        if let Some(t) = &mut traj {
+            t.append(&sim.sys, &sim.state, sim.step, sim.time)?;
+        }
+    }
+    if let Some(t) = &traj {
+        t.sync()?;
     }
     ts.flush().map_err(werr(&ts_path))?;
     sn.flush().map_err(werr(&sn_path))?;
@@ -495,6 +526,7 @@ fn execute(
         config_toml,
         timeseries_len: if ts_base > 0 { ts_base } else { ts_len },
         snapshots_len: sn_base,
+        trajectory_len: traj_base,
         finished: true,
         snap: sim.snapshot(),
     };

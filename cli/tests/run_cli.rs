@@ -1,6 +1,6 @@
 //! Contracts of `spherojam shear` / `spherojam relax` run directories:
 //! * a run killed with SIGKILL at random moments, several times, and resumed each time gives
-//!   `timeseries.csv`, `snapshots.xyz`, `summary.json` and the final checkpoint identical byte
+//!   `timeseries.csv`, `snapshots.xyz`, `trajectory.gsd`, `summary.json` and the final checkpoint identical byte
 //!   for byte to those of the same run uninterrupted (and `run.toml` identical but for its
 //!   start time);
 //! * at least 25 bad inputs each give exit code 2, a one-line message naming the parameter, no
@@ -9,12 +9,13 @@
 //!   parses to the defaults;
 //! * the last extended-XYZ frame parses back to exactly the final state of the checkpoint, and
 //!   ASE and OVITO (`tests/readers/check_xyz.py`) read from it the run's cell, positions,
-//!   masses, velocities, angular velocities, orientations and species;
+//!   masses, velocities, angular velocities, orientations and species, as do the `gsd` package
+//!   and OVITO from `trajectory.gsd` (`tests/readers/check_gsd.py`, HOOMD's schema);
 //! * corrupt checkpoints and truncated outputs are detected (exit 2); an existing run
 //!   directory is never overwritten without `--force`;
 //! * `relax` fits a relaxation time;
 //! * `--resume DIR --strain X` extends a finished shear run to X with `timeseries.csv`,
-//!   `snapshots.xyz` and `summary.json` identical byte for byte to a run that went to X
+//!   `snapshots.xyz`, `trajectory.gsd` and `summary.json` identical byte for byte to a run that went to X
 //!   directly (also when the first run ended off the sampling schedule), and refuses a smaller
 //!   strain or a relax run;
 //! * `--init` starts from the final state of a run bit for bit (box, strain, particles), from
@@ -57,7 +58,7 @@ fn without_start_time(p: &Path) -> String {
 }
 
 /// About 18000 steps of 128 particles (1-2 s): long enough to be killed several times.
-const KILLABLE: [&str; 16] = [
+const KILLABLE: [&str; 17] = [
     "--n",
     "128",
     "--phi",
@@ -74,6 +75,7 @@ const KILLABLE: [&str; 16] = [
     "0.07",
     "--quiet",
     "--transient=0.2",
+    "--gsd",
 ];
 
 #[test]
@@ -118,7 +120,7 @@ fn killed_and_resumed_runs_are_byte_identical() {
     assert!(finished, "the run never finished");
     println!("{kills} kills before the run finished");
     assert!(kills >= 3, "only {kills} kills landed: the run is too short for this test");
-    for f in ["timeseries.csv", "snapshots.xyz", "summary.json"] {
+    for f in ["timeseries.csv", "snapshots.xyz", "summary.json", "trajectory.gsd"] {
         let (a, b) = (read(&reference.join(f)), read(&victim.join(f)));
         assert!(a == b, "{f} differs after {kills} kills ({} vs {} bytes)", a.len(), b.len());
     }
@@ -159,11 +161,12 @@ const SMALL: [&str; 11] = [
     "--quiet",
 ];
 
-/// The final frame as ASE and OVITO read it, against the final checkpoint (module doc).
+/// The final frame as ASE and OVITO read it from `snapshots.xyz`, and as the `gsd` package
+/// and OVITO read it from `trajectory.gsd`, against the final checkpoint (module doc).
 /// Skipped, saying so, where Python or numpy is missing; the readers that are not installed
 /// are skipped by the script, which says so, unless `SPHEROJAM_REQUIRE_READERS=1` (CI).
 #[test]
-fn snapshots_read_right_in_ase_and_ovito() {
+fn snapshots_read_right_in_ase_ovito_and_gsd() {
     let has_numpy = Command::new("python3")
         .args(["-c", "import numpy"])
         .output()
@@ -173,11 +176,21 @@ fn snapshots_read_right_in_ase_and_ovito() {
             std::env::var("SPHEROJAM_REQUIRE_READERS").as_deref() != Ok("1"),
             "SPHEROJAM_REQUIRE_READERS=1 but python3 with numpy is missing"
         );
-        eprintln!("SKIPPED snapshots_read_right_in_ase_and_ovito: no python3 with numpy");
+        eprintln!("SKIPPED snapshots_read_right_in_ase_ovito_and_gsd: no python3 with numpy");
         return;
     }
     let a = scratch("readers").join("a");
-    assert!(bin().arg("shear").args(SMALL).arg("--out").arg(&a).status().unwrap().success());
+    assert!(
+        bin()
+            .arg("shear")
+            .args(SMALL)
+            .arg("--gsd")
+            .arg("--out")
+            .arg(&a)
+            .status()
+            .unwrap()
+            .success()
+    );
     let ck = checkpoint::load(&a).unwrap();
     let st = &ck.snap.state;
     let frames = xyz::parse(&String::from_utf8(read(&a.join("snapshots.xyz"))).unwrap()).unwrap();
@@ -198,17 +211,31 @@ fn snapshots_read_right_in_ase_and_ovito() {
         "quat": st.quat.iter().map(|q| [q.x, q.y, q.z, q.w]).collect::<Vec<_>>(),
         "shape": v3(&last.shapes),
         "mass": mass,
+        "lengths": [l[0], l[4], l[8]],
+        "offset": l[3],
+        "step": ck.snap.step,
+        "strain": keys_strain(last),
     });
     let ex = a.join("expected.json");
     std::fs::write(&ex, serde_json::to_vec(&expected).unwrap()).unwrap();
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/readers/check_xyz.py");
-    let o =
-        Command::new("python3").arg(script).arg(a.join("snapshots.xyz")).arg(&ex).output().unwrap();
-    let out = String::from_utf8_lossy(&o.stdout);
-    eprintln!("{out}");
-    assert!(o.status.success(), "{out}{}", String::from_utf8_lossy(&o.stderr));
+    let readers = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/readers");
+    for (script, file) in [("check_xyz.py", "snapshots.xyz"), ("check_gsd.py", "trajectory.gsd")] {
+        let o = Command::new("python3")
+            .arg(readers.join(script))
+            .arg(a.join(file))
+            .arg(&ex)
+            .output()
+            .unwrap();
+        let out = String::from_utf8_lossy(&o.stdout);
+        eprintln!("{file}: {out}");
+        assert!(o.status.success(), "{file}: {out}{}", String::from_utf8_lossy(&o.stderr));
+    }
 }
 
+/// The `Strain` key of a frame.
+fn keys_strain(f: &xyz::Frame) -> f64 {
+    f.keys.iter().find(|(k, _)| k == "Strain").unwrap().1.parse().unwrap()
+}
 #[test]
 fn extended_run_equals_the_direct_run_byte_for_byte() {
     let root = scratch("extend");
@@ -227,6 +254,7 @@ fn extended_run_equals_the_direct_run_byte_for_byte() {
             "30",
             "--snapshot-every",
             "200",
+            "--gsd",
             "--quiet",
         ]
     };
@@ -239,7 +267,7 @@ fn extended_run_equals_the_direct_run_byte_for_byte() {
     let o =
         bin().args(["shear", "--quiet", "--strain", "0.5", "--resume"]).arg(&ext).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    for f in ["timeseries.csv", "snapshots.xyz", "summary.json"] {
+    for f in ["timeseries.csv", "snapshots.xyz", "summary.json", "trajectory.gsd"] {
         assert!(read(&direct.join(f)) == read(&ext.join(f)), "{f} differs from the direct run");
     }
     let toml = |p: &Path| {

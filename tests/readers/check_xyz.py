@@ -4,7 +4,7 @@ what each reports against the run's own values.
 
 usage: check_xyz.py FRAME.xyz EXPECTED.json
 
-EXPECTED.json (written by the test `snapshots_read_right_in_ase_and_ovito`): `cell` (3 x 3,
+EXPECTED.json (written by the test `snapshots_read_right_in_ase_ovito_and_gsd`): `cell` (3 x 3,
 rows a1, a2, a3), and per particle `species`, `pos`, `vel`, `omega`, `quat` (x y z w), `mass`.
 Each reader that is not installed is reported as skipped, unless SPHEROJAM_REQUIRE_READERS=1
 (CI, which installs them), where that fails. Exit status 0 when every check passed.

@@ -1,0 +1,337 @@
+//! GSD trajectories: HOOMD-blue's schema (version 1.4) in the GSD file format (version 2.1),
+//! readable by HOOMD-blue, the `gsd` Python package, freud and OVITO.
+//!
+//! Each frame holds every chunk of [`NAMES`]: `configuration/step`, `dimensions` (3) and `box`
+//! (`L_x, L_y, L_z, xy = offset / L_y, xz = yz = 0`: the sheared cell, `xy = strain mod
+//! L_x/L_y`); `particles/N`, `types` (`small`, `big`, `typeK`), `typeid`, `type_shapes`
+//! (`{"type": "Ellipsoid", "a", "b", "c"}`, the semi-axes), `mass`, `moment_inertia` (body
+//! frame), `position` (in HOOMD's centred cell: `x` shifted by `xy y` into
+//! `[-L_x/2, L_x/2)` at each height, an image of the same particle), `orientation` (scalar
+//! first), `velocity` (lab frame); and spherojam's own `log/particles/angular_velocity`
+//! (world frame, float64), `log/spherojam/time`, `log/spherojam/strain` (float64). The schema's
+//! chunks are single precision, as HOOMD defines them; the exact state is in the checkpoints.
+//!
+//! Layout: the header, the name list, the frames' chunks in order, and the index last. An
+//! appended frame overwrites the old index and writes a new one after it, then the header: a
+//! frame's chunks have sizes fixed by the run, so the index of the first `k` frames is
+//! rebuilt exactly from `k` ([`Trajectory::resume`]), and a resumed run writes the same bytes
+//! as an uninterrupted one.
+
+use crate::error::CliError;
+use crate::xyz::species_name;
+use spherojam_core::force::System;
+use spherojam_core::state::State;
+use std::fs::{File, OpenOptions};
+use std::io::{Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+
+/// File name in a run directory.
+pub const FILE: &str = "trajectory.gsd";
+
+/// Chunk names, in the order of the name list (their ids) and of each frame.
+pub const NAMES: [&str; 16] = [
+    "configuration/step",
+    "configuration/dimensions",
+    "configuration/box",
+    "particles/N",
+    "particles/types",
+    "particles/typeid",
+    "particles/type_shapes",
+    "particles/mass",
+    "particles/moment_inertia",
+    "particles/position",
+    "particles/orientation",
+    "particles/velocity",
+    "log/particles/angular_velocity",
+    "log/spherojam/time",
+    "log/spherojam/strain",
+    "log/spherojam/shear_rate",
+];
+
+const HEADER: u64 = 256;
+/// Bytes of the name list block (GSD allocates names in units of 64 bytes).
+const NAMELIST: u64 = 1024;
+const MAGIC: u64 = 0x65DF_65DF_65DF_65DF;
+const GSD_VERSION: u32 = (2 << 16) | 1;
+const SCHEMA_VERSION: u32 = (1 << 16) | 4;
+
+// GSD element types.
+const U8: u8 = 1;
+const U32: u8 = 3;
+const U64: u8 = 4;
+const I8: u8 = 5;
+const F32: u8 = 9;
+const F64: u8 = 10;
+
+/// One chunk of a frame: element type, rows `n`, columns `m`, little-endian bytes.
+struct Chunk {
+    kind: u8,
+    n: u64,
+    m: u32,
+    bytes: Vec<u8>,
+}
+
+fn f32s(x: impl IntoIterator<Item = f64>) -> Vec<u8> {
+    x.into_iter().flat_map(|v| (v as f32).to_le_bytes()).collect()
+}
+
+fn f64s(x: impl IntoIterator<Item = f64>) -> Vec<u8> {
+    x.into_iter().flat_map(|v| v.to_le_bytes()).collect()
+}
+
+/// NUL-padded strings of one width (HOOMD's `types` and `type_shapes`).
+fn strings(s: &[String]) -> Chunk {
+    let wid = s.iter().map(|x| x.len()).max().unwrap_or(0) + 1;
+    let mut bytes = Vec::with_capacity(s.len() * wid);
+    for x in s {
+        bytes.extend_from_slice(x.as_bytes());
+        bytes.resize(bytes.len() + wid - x.len(), 0);
+    }
+    Chunk { kind: I8, n: s.len() as u64, m: wid as u32, bytes }
+}
+
+/// The chunks of one frame, in the order of [`NAMES`].
+fn frame(sys: &System, state: &State, step: u64, time: f64) -> Vec<Chunk> {
+    let n = state.len() as u64;
+    let l = sys.boxx.lengths();
+    let xy = sys.boxx.offset() / l.y;
+    let table = &sys.species.species;
+    let names: Vec<String> = (0..table.len()).map(|k| species_name(k as u16)).collect();
+    let shapes: Vec<String> = table
+        .iter()
+        .map(|s| {
+            let (a, b, c) = (s.shape.a, s.shape.b, s.shape.c);
+            format!(r#"{{"type": "Ellipsoid", "a": {a}, "b": {b}, "c": {c}}}"#)
+        })
+        .collect();
+    let sp = |i: usize| &table[state.species[i] as usize];
+    let position = state.pos.iter().flat_map(|p| {
+        let (yc, zc) = (p.y - 0.5 * l.y, p.z - 0.5 * l.z);
+        // The image at this height inside HOOMD's tilted cell.
+        let mut xc = p.x - 0.5 * l.x;
+        let s = xc - xy * yc;
+        xc -= l.x * (s / l.x + 0.5).floor();
+        [xc, yc, zc]
+    });
+    vec![
+        Chunk { kind: U64, n: 1, m: 1, bytes: step.to_le_bytes().to_vec() },
+        Chunk { kind: U8, n: 1, m: 1, bytes: vec![3] },
+        Chunk { kind: F32, n: 6, m: 1, bytes: f32s([l.x, l.y, l.z, xy, 0.0, 0.0]) },
+        Chunk { kind: U32, n: 1, m: 1, bytes: (n as u32).to_le_bytes().to_vec() },
+        strings(&names),
+        Chunk {
+            kind: U32,
+            n,
+            m: 1,
+            bytes: state.species.iter().flat_map(|&s| (s as u32).to_le_bytes()).collect(),
+        },
+        strings(&shapes),
+        Chunk { kind: F32, n, m: 1, bytes: f32s((0..state.len()).map(|i| sp(i).mass)) },
+        Chunk {
+            kind: F32,
+            n,
+            m: 3,
+            bytes: f32s((0..state.len()).flat_map(|i| {
+                let m = sp(i).inertia;
+                [m.x, m.y, m.z]
+            })),
+        },
+        Chunk { kind: F32, n, m: 3, bytes: f32s(position) },
+        Chunk {
+            kind: F32,
+            n,
+            m: 4,
+            bytes: f32s(state.quat.iter().flat_map(|q| [q.w, q.x, q.y, q.z])),
+        },
+        Chunk { kind: F32, n, m: 3, bytes: f32s(state.vel.iter().flat_map(|v| [v.x, v.y, v.z])) },
+        Chunk { kind: F64, n, m: 3, bytes: f64s(state.omega.iter().flat_map(|w| [w.x, w.y, w.z])) },
+        Chunk { kind: F64, n: 1, m: 1, bytes: f64s([time]) },
+        Chunk { kind: F64, n: 1, m: 1, bytes: f64s([sys.boxx.strain()]) },
+        Chunk { kind: F64, n: 1, m: 1, bytes: f64s([sys.boxx.shear_rate]) },
+    ]
+}
+
+/// One index entry: frame, rows, location, columns, name id, type.
+#[derive(Clone, Copy, Debug)]
+struct Entry {
+    frame: u64,
+    n: u64,
+    location: u64,
+    m: u32,
+    id: u16,
+    kind: u8,
+}
+
+/// An open trajectory, appended frame by frame.
+#[derive(Debug)]
+pub struct Trajectory {
+    path: PathBuf,
+    file: File,
+    entries: Vec<Entry>,
+    /// End of the frames' chunks (where the index starts).
+    data_end: u64,
+    frames: u64,
+}
+
+impl Trajectory {
+    /// Creates (or replaces) an empty trajectory.
+    pub fn create(path: &Path) -> Result<Self, CliError> {
+        let file =
+            File::create(path).map_err(|source| CliError::Write { path: path.into(), source })?;
+        let mut t = Trajectory {
+            path: path.into(),
+            file,
+            entries: Vec::new(),
+            data_end: HEADER + NAMELIST,
+            frames: 0,
+        };
+        let mut names = Vec::with_capacity(NAMELIST as usize);
+        for n in NAMES {
+            names.extend_from_slice(n.as_bytes());
+            names.push(0);
+        }
+        names.resize(NAMELIST as usize, 0);
+        t.write_at(HEADER, &names)?;
+        t.finish()?;
+        Ok(t)
+    }
+
+    /// Reopens the trajectory of a run at a checkpoint taken when its chunks ended at
+    /// `data_end`: the frames after it are cut and the index of the others rebuilt from the
+    /// sizes of a frame of `sys` and `state` (those of the run: particle count and species).
+    pub fn resume(
+        path: &Path,
+        data_end: u64,
+        sys: &System,
+        state: &State,
+    ) -> Result<Self, CliError> {
+        let file = OpenOptions::new()
+            .read(true)
+            .write(true)
+            .open(path)
+            .map_err(|source| CliError::Read { path: path.into(), source })?;
+        let have =
+            file.metadata().map_err(|source| CliError::Read { path: path.into(), source })?.len();
+        let sizes: Vec<u64> =
+            frame(sys, state, 0, 0.0).iter().map(|c| c.bytes.len() as u64).collect();
+        let per_frame: u64 = sizes.iter().sum();
+        let body = data_end.checked_sub(HEADER + NAMELIST);
+        let frames = match body {
+            Some(b) if b % per_frame == 0 && have >= data_end => b / per_frame,
+            _ => {
+                return Err(CliError::Input(format!(
+                    "{} does not fit its checkpoint ({have} bytes, {data_end} expected with whole frames): the output was changed; rerun with --force",
+                    path.display()
+                )));
+            }
+        };
+        let proto = frame(sys, state, 0, 0.0);
+        let mut t = Trajectory {
+            path: path.into(),
+            file,
+            entries: Vec::new(),
+            data_end: HEADER + NAMELIST,
+            frames: 0,
+        };
+        for f in 0..frames {
+            for (id, c) in proto.iter().enumerate() {
+                t.entries.push(Entry {
+                    frame: f,
+                    n: c.n,
+                    location: t.data_end,
+                    m: c.m,
+                    id: id as u16,
+                    kind: c.kind,
+                });
+                t.data_end += c.bytes.len() as u64;
+            }
+        }
+        t.frames = frames;
+        t.finish()?;
+        Ok(t)
+    }
+
+    /// Appends a frame of the state.
+    pub fn append(
+        &mut self,
+        sys: &System,
+        state: &State,
+        step: u64,
+        time: f64,
+    ) -> Result<(), CliError> {
+        let chunks = frame(sys, state, step, time);
+        let mut bytes = Vec::with_capacity(chunks.iter().map(|c| c.bytes.len()).sum());
+        for (id, c) in chunks.iter().enumerate() {
+            let location = self.data_end + bytes.len() as u64;
+            self.entries.push(Entry {
+                frame: self.frames,
+                n: c.n,
+                location,
+                m: c.m,
+                id: id as u16,
+                kind: c.kind,
+            });
+            bytes.extend_from_slice(&c.bytes);
+        }
+        let at = self.data_end;
+        self.write_at(at, &bytes)?;
+        self.data_end += bytes.len() as u64;
+        self.frames += 1;
+        self.finish()
+    }
+
+    /// End of the frames' chunks (what a checkpoint records).
+    pub fn data_end(&self) -> u64 {
+        self.data_end
+    }
+
+    /// Flushes to the disk (before a checkpoint records [`Trajectory::data_end`]).
+    pub fn sync(&self) -> Result<(), CliError> {
+        self.file.sync_data().map_err(|source| CliError::Write { path: self.path.clone(), source })
+    }
+
+    fn write_at(&mut self, at: u64, bytes: &[u8]) -> Result<(), CliError> {
+        let werr = |source| CliError::Write { path: self.path.clone(), source };
+        self.file.seek(SeekFrom::Start(at)).map_err(werr)?;
+        self.file
+            .write_all(bytes)
+            .map_err(|source| CliError::Write { path: self.path.clone(), source })
+    }
+
+    /// Writes the index after the chunks, cuts anything beyond it, then the header.
+    fn finish(&mut self) -> Result<(), CliError> {
+        let allocated = (self.entries.len() as u64 + 1).next_power_of_two().max(128);
+        let mut index = Vec::with_capacity(32 * allocated as usize);
+        for e in &self.entries {
+            index.extend_from_slice(&e.frame.to_le_bytes());
+            index.extend_from_slice(&e.n.to_le_bytes());
+            index.extend_from_slice(&e.location.to_le_bytes());
+            index.extend_from_slice(&e.m.to_le_bytes());
+            index.extend_from_slice(&e.id.to_le_bytes());
+            index.push(e.kind);
+            index.push(0);
+        }
+        index.resize(32 * allocated as usize, 0);
+        let at = self.data_end;
+        self.write_at(at, &index)?;
+        let end = self.data_end + index.len() as u64;
+        self.file
+            .set_len(end)
+            .map_err(|source| CliError::Write { path: self.path.clone(), source })?;
+        let mut h = Vec::with_capacity(HEADER as usize);
+        for x in [MAGIC, self.data_end, allocated, HEADER, NAMELIST / 64] {
+            h.extend_from_slice(&x.to_le_bytes());
+        }
+        h.extend_from_slice(&SCHEMA_VERSION.to_le_bytes());
+        h.extend_from_slice(&GSD_VERSION.to_le_bytes());
+        let mut text = |s: &str, width: usize| {
+            let mut b = s.as_bytes().to_vec();
+            b.resize(width, 0);
+            h.extend_from_slice(&b);
+        };
+        text(concat!("spherojam ", env!("CARGO_PKG_VERSION")), 64);
+        text("hoomd", 64);
+        text("", 80);
+        self.write_at(0, &h)
+    }
+}
