@@ -6,8 +6,8 @@
 //! configuration (TOML text), the byte lengths of the output files at the checkpoint, the run
 //! counters, every bit of the state and the neighbour list, and the forces the next step
 //! starts from (version 2; inertial runs evaluate them with predicted velocities, so they are
-//! part of the state), and the length of the GSD trajectory's frames (version 3; version 2
-//! files are read with none).
+//! part of the state), and the lengths of the GSD trajectory's frames and of `contacts.csv`
+//! (version 3; version 2 files are read with none).
 
 use crate::error::CliError;
 use spherojam_core::force::{ForceOutput, ForceTotals};
@@ -37,6 +37,8 @@ pub struct Checkpoint {
     pub snapshots_len: u64,
     /// End of the frames of `trajectory.gsd` ([`crate::gsd::Trajectory::data_end`]; 0: none).
     pub trajectory_len: u64,
+    /// Byte length of `contacts.csv` (0: none).
+    pub contacts_len: u64,
     /// Whether the run had finished.
     pub finished: bool,
     /// Simulation snapshot.
@@ -140,6 +142,7 @@ pub fn encode(c: &Checkpoint) -> Vec<u8> {
     w.u64(c.timeseries_len);
     w.u64(c.snapshots_len);
     w.u64(c.trajectory_len);
+    w.u64(c.contacts_len);
     w.u64(c.finished as u64);
     let s = &c.snap;
     w.u64(s.step);
@@ -224,6 +227,7 @@ pub fn decode(data: &[u8], what: &Path) -> Result<Checkpoint, CliError> {
         let timeseries_len = r.u64()?;
         let snapshots_len = r.u64()?;
         let trajectory_len = if version >= 3 { r.u64()? } else { 0 };
+        let contacts_len = if version >= 3 { r.u64()? } else { 0 };
         let finished = r.u64()? != 0;
         let step = r.u64()?;
         let time = r.f64()?;
@@ -294,6 +298,7 @@ pub fn decode(data: &[u8], what: &Path) -> Result<Checkpoint, CliError> {
             timeseries_len,
             snapshots_len,
             trajectory_len,
+            contacts_len,
             finished,
             snap: Snapshot {
                 state: st,
@@ -362,6 +367,7 @@ mod tests {
             timeseries_len: 0,
             snapshots_len: 0,
             trajectory_len: 0,
+            contacts_len: 0,
             finished: false,
             snap: Snapshot {
                 state: State {

@@ -82,6 +82,10 @@ pub struct RunConfig {
     /// Also write the snapshots as a GSD trajectory (`trajectory.gsd`, HOOMD schema).
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub gsd: bool,
+    /// Also write per-particle forces, torques and virials and the contact list at snapshot
+    /// times (`crate::per_particle`).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub per_particle: bool,
     /// Checkpoint interval: a strain (`0.05`) or a wall-clock time (`90s`, `10m`, `2h`).
     pub checkpoint_every: String,
     /// Seed of the initial configuration.
@@ -131,6 +135,7 @@ impl Default for RunConfig {
             sample_every: 100,
             snapshot_every: 0,
             gsd: false,
+            per_particle: false,
             checkpoint_every: "10m".into(),
             seed: 1,
             init: None,
@@ -161,7 +166,7 @@ pub struct RunArgs {
     #[arg(long, value_name = "DIR", conflicts_with_all = [
         "config", "force", "n", "phi", "alpha", "size_ratio", "big_fraction", "ke", "kd",
         "dissipation", "dynamics", "shear_rate", "steps", "dt",
-        "sample_every", "snapshot_every", "gsd", "checkpoint_every", "seed", "init", "backend", "threads", "out",
+        "sample_every", "snapshot_every", "gsd", "per_particle", "checkpoint_every", "seed", "init", "backend", "threads", "out",
         "relax_p_stop", "relax_time_max", "fit_p_min", "fit_p_max",
     ])]
     pub resume: Option<PathBuf>,
@@ -223,6 +228,10 @@ pub struct RunArgs {
     /// HOOMD, gsd, freud, OVITO).
     #[arg(long)]
     pub gsd: bool,
+    /// At snapshot times also write each particle's force, torque and virial (snapshot
+    /// columns, GSD log chunks) and the contact list (contacts.csv, GSD).
+    #[arg(long = "per-particle")]
+    pub per_particle: bool,
     /// Checkpoint interval: strain (0.05) or wall-clock (90s, 10m, 2h) [10m].
     #[arg(long = "checkpoint-every")]
     pub checkpoint_every: Option<String>,
@@ -329,6 +338,9 @@ impl RunArgs {
         }
         if self.gsd {
             c.gsd = true;
+        }
+        if self.per_particle {
+            c.per_particle = true;
         }
         if let Some(i) = &self.init {
             c.init = Some(std::path::absolute(i).unwrap_or(i.clone()).display().to_string());
@@ -660,6 +672,7 @@ out = "{out}"   # run directory (never overwritten without --force)
 sample_every = {se}       # steps between rows of timeseries.csv
 snapshot_every = {sn}       # steps between frames of snapshots.xyz (0: final state only)
 # gsd = true             # also write the frames as trajectory.gsd (HOOMD-blue's schema)
+# per_particle = true    # and per-particle forces, torques, virials, contacts.csv at snapshots
 checkpoint_every = "{ck}"  # a strain ("0.05") or a wall-clock time ("90s", "10m", "2h")
 
 # --- execution ---

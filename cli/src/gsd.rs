@@ -10,16 +10,23 @@
 //! first), `velocity` (lab frame); and spherojam's own `log/particles/angular_velocity`
 //! (world frame, float64), `log/spherojam/time`, `log/spherojam/strain` (float64). The schema's
 //! chunks are single precision, as HOOMD defines them; the exact state is in the checkpoints.
+//! With per-particle output ([`crate::per_particle`]) also `log/particles/force`, `torque`,
+//! `virial` (N x 9) and the contact list `log/contacts/N` (its length), `pair` (i, j),
+//! `point`, `normal`, `force` (on j), `force_dis`, `mu`, all float64 (or uint).
 //!
 //! Layout: the header, the name list, the frames' chunks in order, and the index last. An
-//! appended frame overwrites the old index and writes a new one after it, then the header: a
-//! frame's chunks have sizes fixed by the run, so the index of the first `k` frames is
-//! rebuilt exactly from `k` ([`Trajectory::resume`]), and a resumed run writes the same bytes
-//! as an uninterrupted one.
+//! appended frame overwrites the old index and writes a new one after it, then the header. A
+//! frame's chunks have sizes fixed by the run but for the contact list, whose length each frame
+//! records in `log/contacts/N` before it; so the index of the frames up to a checkpoint is
+//! rebuilt exactly from the file ([`Trajectory::resume`]), and a resumed run writes the same
+//! bytes as an uninterrupted one.
 
 use crate::error::CliError;
+use crate::per_particle::PerParticle;
 use crate::xyz::species_name;
+use spherojam_core::Vec3;
 use spherojam_core::force::System;
+use spherojam_core::observe::ContactRecord;
 use spherojam_core::state::State;
 use std::fs::{File, OpenOptions};
 use std::io::{Seek, SeekFrom, Write};
@@ -29,7 +36,7 @@ use std::path::{Path, PathBuf};
 pub const FILE: &str = "trajectory.gsd";
 
 /// Chunk names, in the order of the name list (their ids) and of each frame.
-pub const NAMES: [&str; 16] = [
+pub const NAMES: [&str; 26] = [
     "configuration/step",
     "configuration/dimensions",
     "configuration/box",
@@ -46,7 +53,24 @@ pub const NAMES: [&str; 16] = [
     "log/spherojam/time",
     "log/spherojam/strain",
     "log/spherojam/shear_rate",
+    "log/particles/force",
+    "log/particles/torque",
+    "log/particles/virial",
+    "log/contacts/N",
+    "log/contacts/pair",
+    "log/contacts/point",
+    "log/contacts/normal",
+    "log/contacts/force",
+    "log/contacts/force_dis",
+    "log/contacts/mu",
 ];
+
+/// Chunks of every frame; the per-particle ones follow.
+const BASE: usize = 16;
+/// Id of the first contact-list chunk after `log/contacts/N` (their rows are the contacts).
+const CONTACT_ROWS: usize = 20;
+/// Id of `log/contacts/N`.
+const CONTACT_COUNT: usize = 19;
 
 const HEADER: u64 = 256;
 /// Bytes of the name list block (GSD allocates names in units of 64 bytes).
@@ -90,8 +114,14 @@ fn strings(s: &[String]) -> Chunk {
     Chunk { kind: I8, n: s.len() as u64, m: wid as u32, bytes }
 }
 
-/// The chunks of one frame, in the order of [`NAMES`].
-fn frame(sys: &System, state: &State, step: u64, time: f64) -> Vec<Chunk> {
+/// The chunks of one frame, in the order of [`NAMES`] (with `extra`, the per-particle ones).
+fn frame(
+    sys: &System,
+    state: &State,
+    step: u64,
+    time: f64,
+    extra: Option<&PerParticle>,
+) -> Vec<Chunk> {
     let n = state.len() as u64;
     let l = sys.boxx.lengths();
     let xy = sys.boxx.offset() / l.y;
@@ -113,7 +143,7 @@ fn frame(sys: &System, state: &State, step: u64, time: f64) -> Vec<Chunk> {
         xc -= l.x * (s / l.x + 0.5).floor();
         [xc, yc, zc]
     });
-    vec![
+    let mut chunks = vec![
         Chunk { kind: U64, n: 1, m: 1, bytes: step.to_le_bytes().to_vec() },
         Chunk { kind: U8, n: 1, m: 1, bytes: vec![3] },
         Chunk { kind: F32, n: 6, m: 1, bytes: f32s([l.x, l.y, l.z, xy, 0.0, 0.0]) },
@@ -148,7 +178,54 @@ fn frame(sys: &System, state: &State, step: u64, time: f64) -> Vec<Chunk> {
         Chunk { kind: F64, n: 1, m: 1, bytes: f64s([time]) },
         Chunk { kind: F64, n: 1, m: 1, bytes: f64s([sys.boxx.strain()]) },
         Chunk { kind: F64, n: 1, m: 1, bytes: f64s([sys.boxx.shear_rate]) },
-    ]
+    ];
+    if let Some(e) = extra {
+        let v3 = |v: &[Vec3]| f64s(v.iter().flat_map(|x| [x.x, x.y, x.z]));
+        let c = &e.contacts;
+        let nc = c.len() as u64;
+        let rows = |f: &dyn Fn(&ContactRecord) -> Vec3| {
+            f64s(c.iter().flat_map(|r| {
+                let v = f(r);
+                [v.x, v.y, v.z]
+            }))
+        };
+        chunks.extend([
+            Chunk { kind: F64, n, m: 3, bytes: v3(&e.force) },
+            Chunk { kind: F64, n, m: 3, bytes: v3(&e.torque) },
+            Chunk {
+                kind: F64,
+                n,
+                m: 9,
+                bytes: f64s(e.virial.iter().flat_map(|w| (0..9).map(move |k| w[(k / 3, k % 3)]))),
+            },
+            Chunk { kind: U64, n: 1, m: 1, bytes: nc.to_le_bytes().to_vec() },
+            Chunk {
+                kind: U32,
+                n: nc,
+                m: 2,
+                bytes: c
+                    .iter()
+                    .flat_map(|r| [r.i.to_le_bytes(), r.j.to_le_bytes()])
+                    .flatten()
+                    .collect(),
+            },
+            Chunk { kind: F64, n: nc, m: 3, bytes: rows(&|r| r.point) },
+            Chunk { kind: F64, n: nc, m: 3, bytes: rows(&|r| r.normal) },
+            Chunk { kind: F64, n: nc, m: 3, bytes: rows(&|r| r.force_el) },
+            Chunk { kind: F64, n: nc, m: 3, bytes: rows(&|r| r.force_dis) },
+            Chunk { kind: F64, n: nc, m: 1, bytes: f64s(c.iter().map(|r| r.mu)) },
+        ]);
+    }
+    chunks
+}
+
+/// Bytes of one element of a GSD type.
+fn type_size(kind: u8) -> u64 {
+    match kind {
+        U8 | I8 => 1,
+        U32 | F32 => 4,
+        _ => 8,
+    }
 }
 
 /// One index entry: frame, rows, location, columns, name id, type.
@@ -174,8 +251,10 @@ pub struct Trajectory {
 }
 
 impl Trajectory {
-    /// Creates (or replaces) an empty trajectory.
-    pub fn create(path: &Path) -> Result<Self, CliError> {
+    /// Creates (or replaces) an empty trajectory; with `per_particle` its frames will carry
+    /// the per-particle chunks (readers list the chunks of the name list, so it holds only the
+    /// names a frame writes).
+    pub fn create(path: &Path, per_particle: bool) -> Result<Self, CliError> {
         let file =
             File::create(path).map_err(|source| CliError::Write { path: path.into(), source })?;
         let mut t = Trajectory {
@@ -186,7 +265,7 @@ impl Trajectory {
             frames: 0,
         };
         let mut names = Vec::with_capacity(NAMELIST as usize);
-        for n in NAMES {
+        for n in &NAMES[..if per_particle { NAMES.len() } else { BASE }] {
             names.extend_from_slice(n.as_bytes());
             names.push(0);
         }
@@ -198,55 +277,62 @@ impl Trajectory {
 
     /// Reopens the trajectory of a run at a checkpoint taken when its chunks ended at
     /// `data_end`: the frames after it are cut and the index of the others rebuilt from the
-    /// sizes of a frame of `sys` and `state` (those of the run: particle count and species).
+    /// file, with the chunk layout of a frame of `sys` and `state` (the run's particle count and
+    /// species) and, with `per_particle`, each frame's contact count.
     pub fn resume(
         path: &Path,
         data_end: u64,
         sys: &System,
         state: &State,
+        per_particle: bool,
     ) -> Result<Self, CliError> {
-        let file = OpenOptions::new()
-            .read(true)
-            .write(true)
-            .open(path)
-            .map_err(|source| CliError::Read { path: path.into(), source })?;
-        let have =
-            file.metadata().map_err(|source| CliError::Read { path: path.into(), source })?.len();
-        let sizes: Vec<u64> =
-            frame(sys, state, 0, 0.0).iter().map(|c| c.bytes.len() as u64).collect();
-        let per_frame: u64 = sizes.iter().sum();
-        let body = data_end.checked_sub(HEADER + NAMELIST);
-        let frames = match body {
-            Some(b) if b % per_frame == 0 && have >= data_end => b / per_frame,
-            _ => {
-                return Err(CliError::Input(format!(
-                    "{} does not fit its checkpoint ({have} bytes, {data_end} expected with whole frames): the output was changed; rerun with --force",
-                    path.display()
-                )));
-            }
+        let rerr = |source| CliError::Read { path: path.into(), source };
+        let mut file = OpenOptions::new().read(true).write(true).open(path).map_err(rerr)?;
+        let have = file.metadata().map_err(rerr)?.len();
+        let extra = per_particle.then(|| PerParticle {
+            force: vec![Vec3::zeros(); state.len()],
+            torque: vec![Vec3::zeros(); state.len()],
+            virial: vec![spherojam_core::Mat3::zeros(); state.len()],
+            contacts: Vec::new(),
+        });
+        let proto = frame(sys, state, 0, 0.0, extra.as_ref());
+        let bad = || {
+            CliError::Input(format!(
+                "{} does not fit its checkpoint ({have} bytes, frames to {data_end}): the output was changed; rerun with --force",
+                path.display()
+            ))
         };
-        let proto = frame(sys, state, 0, 0.0);
-        let mut t = Trajectory {
-            path: path.into(),
-            file,
-            entries: Vec::new(),
-            data_end: HEADER + NAMELIST,
-            frames: 0,
-        };
-        for f in 0..frames {
+        if have < data_end || data_end < HEADER + NAMELIST {
+            return Err(bad());
+        }
+        let mut entries = Vec::new();
+        let (mut at, mut frames) = (HEADER + NAMELIST, 0);
+        while at < data_end {
+            let mut contacts = 0;
             for (id, c) in proto.iter().enumerate() {
-                t.entries.push(Entry {
-                    frame: f,
-                    n: c.n,
-                    location: t.data_end,
+                let n = if id >= CONTACT_ROWS { contacts } else { c.n };
+                entries.push(Entry {
+                    frame: frames,
+                    n,
+                    location: at,
                     m: c.m,
                     id: id as u16,
                     kind: c.kind,
                 });
-                t.data_end += c.bytes.len() as u64;
+                if id == CONTACT_COUNT {
+                    let mut b = [0u8; 8];
+                    file.seek(SeekFrom::Start(at)).map_err(rerr)?;
+                    std::io::Read::read_exact(&mut file, &mut b).map_err(rerr)?;
+                    contacts = u64::from_le_bytes(b);
+                }
+                at += n * u64::from(c.m) * type_size(c.kind);
+            }
+            frames += 1;
+            if at > data_end {
+                return Err(bad());
             }
         }
-        t.frames = frames;
+        let mut t = Trajectory { path: path.into(), file, entries, data_end, frames };
         t.finish()?;
         Ok(t)
     }
@@ -258,8 +344,9 @@ impl Trajectory {
         state: &State,
         step: u64,
         time: f64,
+        extra: Option<&PerParticle>,
     ) -> Result<(), CliError> {
-        let chunks = frame(sys, state, step, time);
+        let chunks = frame(sys, state, step, time, extra);
         let mut bytes = Vec::with_capacity(chunks.iter().map(|c| c.bytes.len()).sum());
         for (id, c) in chunks.iter().enumerate() {
             let location = self.data_end + bytes.len() as u64;

@@ -10,6 +10,7 @@ pub mod error;
 pub mod fit_cmd;
 pub mod gsd;
 pub mod init;
+pub mod per_particle;
 pub mod plot;
 pub mod run;
 pub mod summary;

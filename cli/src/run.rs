@@ -11,6 +11,7 @@ use crate::checkpoint::{self, Checkpoint};
 use crate::config::{CheckpointEvery, Protocol, Resolved, RunArgs, RunConfig, parse_config};
 use crate::error::CliError;
 use crate::gsd::Trajectory;
+use crate::per_particle::{CONTACTS, CONTACTS_HEADER, PerParticle};
 use crate::summary::{Table, summarize};
 use crate::xyz;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -33,7 +34,7 @@ pub const TIMESERIES: &str = "timeseries.csv";
 pub const SNAPSHOTS: &str = "snapshots.xyz";
 /// Summary.
 pub const SUMMARY: &str = "summary.json";
-const OURS: [&str; 7] = [
+const OURS: [&str; 8] = [
     RUN_TOML,
     TIMESERIES,
     SNAPSHOTS,
@@ -41,6 +42,7 @@ const OURS: [&str; 7] = [
     checkpoint::LATEST,
     checkpoint::PREVIOUS,
     crate::gsd::FILE,
+    CONTACTS,
 ];
 
 /// The instruction set the binary was compiled for.
@@ -319,6 +321,29 @@ fn prepare_dir(dir: &Path, force: bool) -> Result<(), CliError> {
     })
 }
 
+/// Writes the snapshot of the current state: a frame of `snapshots.xyz` and of the GSD
+/// trajectory, and with `per_particle` their per-particle columns and the contact rows.
+fn snapshot(
+    sim: &mut Simulation,
+    sn: &mut BufWriter<File>,
+    traj: &mut Option<Trajectory>,
+    contacts: &mut Option<BufWriter<File>>,
+    per_particle: bool,
+    dir: &Path,
+) -> Result<(), CliError> {
+    let extra = per_particle.then(|| PerParticle::of(sim));
+    let (step, time) = (sim.step, sim.time);
+    sn.write_all(xyz::frame(&sim.sys, &sim.state, time, step, extra.as_ref()).as_bytes())
+        .map_err(werr(&dir.join(SNAPSHOTS)))?;
+    if let Some(t) = traj {
+        t.append(&sim.sys, &sim.state, step, time, extra.as_ref())?;
+    }
+    if let (Some(f), Some(e)) = (contacts, &extra) {
+        f.write_all(e.contact_rows(step).as_bytes()).map_err(werr(&dir.join(CONTACTS)))?;
+    }
+    Ok(())
+}
+
 /// The simulation of a run at its start: the random state of its seed, or its `init` state.
 fn simulation(res: &Resolved) -> Result<Simulation, CliError> {
     let c = &res.config;
@@ -382,6 +407,8 @@ fn execute(
     let sn_path: PathBuf = dir.join(SNAPSHOTS);
     let gsd_path: PathBuf = dir.join(crate::gsd::FILE);
     let mut traj: Option<Trajectory> = None;
+    let ct_path: PathBuf = dir.join(CONTACTS);
+    let mut contacts: Option<BufWriter<File>> = None;
     let (mut ts, mut sn) = match resume {
         Some(mut ck) => {
             ck.check_fits(sim.state.len(), sim.sys.species.species.len(), dir)?;
@@ -412,8 +439,16 @@ fn execute(
             let ts = open_append(&ts_path, ck.timeseries_len)?;
             let sn = open_append(&sn_path, ck.snapshots_len)?;
             if c.gsd {
-                traj =
-                    Some(Trajectory::resume(&gsd_path, ck.trajectory_len, &sim.sys, &sim.state)?);
+                traj = Some(Trajectory::resume(
+                    &gsd_path,
+                    ck.trajectory_len,
+                    &sim.sys,
+                    &sim.state,
+                    c.per_particle,
+                )?);
+            }
+            if c.per_particle {
+                contacts = Some(open_append(&ct_path, ck.contacts_len)?);
             }
             sim.restore(ck.snap);
             (ts, sn)
@@ -427,7 +462,12 @@ fn execute(
             writeln!(ts, "{}", header.join(",")).map_err(werr(&ts_path))?;
             let sn = BufWriter::new(File::create(&sn_path).map_err(werr(&sn_path))?);
             if c.gsd {
-                traj = Some(Trajectory::create(&gsd_path)?);
+                traj = Some(Trajectory::create(&gsd_path, c.per_particle)?);
+            }
+            if c.per_particle {
+                let mut f = BufWriter::new(File::create(&ct_path).map_err(werr(&ct_path))?);
+                writeln!(f, "{CONTACTS_HEADER}").map_err(werr(&ct_path))?;
+                contacts = Some(f);
             }
             (ts, sn)
         }
@@ -461,11 +501,19 @@ fn execute(
             if let Some(t) = &traj {
                 t.sync()?;
             }
+            if let Some(f) = &mut contacts {
+                f.flush().map_err(werr(&ct_path))?;
+                f.get_ref().sync_data().map_err(werr(&ct_path))?;
+            }
             let ck = Checkpoint {
                 config_toml: config_toml.clone(),
                 timeseries_len: ts.get_ref().metadata().map_err(werr(&ts_path))?.len(),
                 snapshots_len: sn.get_ref().metadata().map_err(werr(&sn_path))?.len(),
                 trajectory_len: traj.as_ref().map_or(0, Trajectory::data_end),
+                contacts_len: match &contacts {
+                    Some(f) => f.get_ref().metadata().map_err(werr(&ct_path))?.len(),
+                    None => 0,
+                },
                 finished: false,
                 snap: sim.snapshot(),
             };
@@ -491,11 +539,7 @@ fn execute(
             }
         }
         if c.snapshot_every > 0 && step % c.snapshot_every == 0 {
-            sn.write_all(xyz::frame(&sim.sys, &sim.state, sim.time, step).as_bytes())
-                .map_err(werr(&sn_path))?;
-            if let Some(t) = &mut traj {
-                t.append(&sim.sys, &sim.state, step, sim.time)?;
-            }
+            snapshot(&mut sim, &mut sn, &mut traj, &mut contacts, c.per_particle, dir)?;
         }
         if stop {
             break;
@@ -506,15 +550,21 @@ fn execute(
     sn.flush().map_err(werr(&sn_path))?;
     let sn_base = sn.get_ref().metadata().map_err(werr(&sn_path))?.len();
     let traj_base = traj.as_ref().map_or(0, Trajectory::data_end);
-    if c.snapshot_every == 0 || sim.step % c.snapshot_every != 0 {
-        sn.write_all(xyz::frame(&sim.sys, &sim.state, sim.time, sim.step).as_bytes())
-            .map_err(werr(&sn_path))?;
-        if let Some(t) = &mut traj {
-            t.append(&sim.sys, &sim.state, sim.step, sim.time)?;
+    let ct_base = match &mut contacts {
+        Some(f) => {
+            f.flush().map_err(werr(&ct_path))?;
+            f.get_ref().metadata().map_err(werr(&ct_path))?.len()
         }
+        None => 0,
+    };
+    if c.snapshot_every == 0 || sim.step % c.snapshot_every != 0 {
+        snapshot(&mut sim, &mut sn, &mut traj, &mut contacts, c.per_particle, dir)?;
     }
     if let Some(t) = &traj {
         t.sync()?;
+    }
+    if let Some(f) = &mut contacts {
+        f.flush().map_err(werr(&ct_path))?;
     }
     ts.flush().map_err(werr(&ts_path))?;
     sn.flush().map_err(werr(&sn_path))?;
@@ -527,6 +577,7 @@ fn execute(
         timeseries_len: if ts_base > 0 { ts_base } else { ts_len },
         snapshots_len: sn_base,
         trajectory_len: traj_base,
+        contacts_len: ct_base,
         finished: true,
         snap: sim.snapshot(),
     };

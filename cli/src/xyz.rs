@@ -18,6 +18,10 @@ use std::fmt::Write;
 /// The `Properties` value of every frame written.
 pub const PROPERTIES: &str = "species:S:1:pos:R:3:Z:I:1:Orientation:R:4:Aspherical_Shape:R:3:velo:R:3:omega:R:3:masses:R:1:momenta:R:3";
 
+/// The columns added with per-particle output ([`crate::per_particle`]; OVITO reads `force`
+/// and `torque` as its Force and Torque).
+pub const PER_PARTICLE: &str = ":force:R:3:torque:R:3:virial:R:9";
+
 /// Species names in frames (index = species index).
 pub fn species_name(s: u16) -> String {
     match s {
@@ -37,18 +41,25 @@ pub fn species_index(name: &str) -> Option<u16> {
     }
 }
 
-/// One frame of `state`.
-pub fn frame(sys: &System, state: &State, time: f64, step: u64) -> String {
+/// One frame of `state`, with the per-particle columns of `extra` if given.
+pub fn frame(
+    sys: &System,
+    state: &State,
+    time: f64,
+    step: u64,
+    extra: Option<&crate::per_particle::PerParticle>,
+) -> String {
     let l = sys.boxx.lengths();
     let mut out = String::with_capacity(260 * state.len() + 400);
     let _ = writeln!(out, "{}", state.len());
     let _ = writeln!(
         out,
-        "Lattice=\"{:e} 0 0 {:e} {:e} 0 0 0 {:e}\" Properties={PROPERTIES} Time={time:e} Strain={:e} LE_offset={:e} Step={step} pbc=\"T T T\"",
+        "Lattice=\"{:e} 0 0 {:e} {:e} 0 0 0 {:e}\" Properties={PROPERTIES}{} Time={time:e} Strain={:e} LE_offset={:e} Step={step} pbc=\"T T T\"",
         l.x,
         sys.boxx.offset(),
         l.y,
         l.z,
+        if extra.is_some() { PER_PARTICLE } else { "" },
         sys.boxx.strain(),
         sys.boxx.offset(),
     );
@@ -82,6 +93,19 @@ pub fn frame(sys: &System, state: &State, time: f64, step: u64) -> String {
             m.y,
             m.z
         );
+        if let Some(e) = extra {
+            out.pop();
+            let (f, t, w) = (e.force[i], e.torque[i], e.virial[i]);
+            for x in f.iter().chain(t.iter()) {
+                let _ = write!(out, " {x:e}");
+            }
+            for r in 0..3 {
+                for c in 0..3 {
+                    let _ = write!(out, " {:e}", w[(r, c)]);
+                }
+            }
+            out.push('\n');
+        }
     }
     out
 }

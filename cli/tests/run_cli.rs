@@ -58,7 +58,7 @@ fn without_start_time(p: &Path) -> String {
 }
 
 /// About 18000 steps of 128 particles (1-2 s): long enough to be killed several times.
-const KILLABLE: [&str; 17] = [
+const KILLABLE: [&str; 18] = [
     "--n",
     "128",
     "--phi",
@@ -76,6 +76,7 @@ const KILLABLE: [&str; 17] = [
     "--quiet",
     "--transient=0.2",
     "--gsd",
+    "--per-particle",
 ];
 
 #[test]
@@ -120,7 +121,7 @@ fn killed_and_resumed_runs_are_byte_identical() {
     assert!(finished, "the run never finished");
     println!("{kills} kills before the run finished");
     assert!(kills >= 3, "only {kills} kills landed: the run is too short for this test");
-    for f in ["timeseries.csv", "snapshots.xyz", "summary.json", "trajectory.gsd"] {
+    for f in ["timeseries.csv", "snapshots.xyz", "summary.json", "trajectory.gsd", "contacts.csv"] {
         let (a, b) = (read(&reference.join(f)), read(&victim.join(f)));
         assert!(a == b, "{f} differs after {kills} kills ({} vs {} bytes)", a.len(), b.len());
     }
@@ -184,7 +185,7 @@ fn snapshots_read_right_in_ase_ovito_and_gsd() {
         bin()
             .arg("shear")
             .args(SMALL)
-            .arg("--gsd")
+            .args(["--gsd", "--per-particle"])
             .arg("--out")
             .arg(&a)
             .status()
@@ -196,6 +197,19 @@ fn snapshots_read_right_in_ase_ovito_and_gsd() {
     let frames = xyz::parse(&String::from_utf8(read(&a.join("snapshots.xyz"))).unwrap()).unwrap();
     let last = frames.last().unwrap();
     let l = &last.lattice;
+    // Output on request changes no result.
+    let plain = a.with_file_name("plain");
+    assert!(bin().arg("shear").args(SMALL).arg("--out").arg(&plain).status().unwrap().success());
+    for f in ["timeseries.csv", "summary.json"] {
+        assert!(read(&a.join(f)) == read(&plain.join(f)), "{f}: --gsd --per-particle changed it");
+    }
+    // The final forces (the checkpoint's) and the contact rows of the final step.
+    let forces = &ck.snap.forces.as_ref().unwrap().0;
+    let table = String::from_utf8(read(&a.join("contacts.csv"))).unwrap();
+    let step = format!("{},", ck.snap.step);
+    let contacts = table.lines().filter(|r| r.starts_with(&step)).count();
+    assert!(contacts > 0, "no contact rows for the final step");
+    assert_eq!(contacts, ck.snap.forces.as_ref().unwrap().1.n_contacts);
     let v3 = |v: &[spherojam_core::Vec3]| -> Vec<[f64; 3]> {
         v.iter().map(|x| [x.x, x.y, x.z]).collect()
     };
@@ -215,6 +229,9 @@ fn snapshots_read_right_in_ase_ovito_and_gsd() {
         "offset": l[3],
         "step": ck.snap.step,
         "strain": keys_strain(last),
+        "force": v3(&forces.force),
+        "torque": v3(&forces.torque),
+        "contacts": contacts,
     });
     let ex = a.join("expected.json");
     std::fs::write(&ex, serde_json::to_vec(&expected).unwrap()).unwrap();
@@ -255,6 +272,7 @@ fn extended_run_equals_the_direct_run_byte_for_byte() {
             "--snapshot-every",
             "200",
             "--gsd",
+            "--per-particle",
             "--quiet",
         ]
     };
@@ -267,7 +285,7 @@ fn extended_run_equals_the_direct_run_byte_for_byte() {
     let o =
         bin().args(["shear", "--quiet", "--strain", "0.5", "--resume"]).arg(&ext).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    for f in ["timeseries.csv", "snapshots.xyz", "summary.json", "trajectory.gsd"] {
+    for f in ["timeseries.csv", "snapshots.xyz", "summary.json", "trajectory.gsd", "contacts.csv"] {
         assert!(read(&direct.join(f)) == read(&ext.join(f)), "{f} differs from the direct run");
     }
     let toml = |p: &Path| {

@@ -348,6 +348,17 @@ pub fn pair_force<F: Frames>(
     state: &State,
     entry: &mut PairEntry,
 ) -> Option<PairForce> {
+    pair_contact(frames, sys, state, entry).map(|(p, _)| p)
+}
+
+/// [`pair_force`] with the contact it solved (its levers give the contact point).
+#[inline]
+pub fn pair_contact<F: Frames>(
+    frames: &F,
+    sys: &System,
+    state: &State,
+    entry: &mut PairEntry,
+) -> Option<(PairForce, Contact)> {
     let (i, j) = (entry.i as usize, entry.j as usize);
     let (r, k) = sys.boxx.minimum_image(&(state.pos[j] - state.pos[i]));
     let c = match frames.contact(i, j, &r, sys.model.k_e, entry.lambda) {
@@ -375,7 +386,7 @@ pub fn pair_force<F: Frames>(
         None
     };
     let t = pair_terms(&c.lanes(), dissipation);
-    Some(PairForce {
+    let p = PairForce {
         f_i: t.f_i.to_vec3(),
         tau_i: t.tau_i.to_vec3(),
         tau_j: t.tau_j.to_vec3(),
@@ -384,7 +395,8 @@ pub fn pair_force<F: Frames>(
         f_dis: t.f_dis.map_or_else(Vec3::zeros, |f| f.to_vec3()),
         energy: c.energy,
         mu: c.mu,
-    })
+    };
+    Some((p, c))
 }
 
 /// Reservoir drag on particle `i` (RD with rotation, docs/physics.md): with uniform drag density over

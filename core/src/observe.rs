@@ -301,3 +301,79 @@ pub fn measure(
         max_overlap: totals.max_overlap,
     }
 }
+
+/// One contact of the current state, for force-chain and contact-direction analysis.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ContactRecord {
+    /// First particle (`i < j`).
+    pub i: u32,
+    /// Second particle.
+    pub j: u32,
+    /// Contact point (world frame, length units): `r_i` plus the lever to the contact point
+    /// of the Perram-Wertheim-scaled bodies, in `i`'s image (not wrapped into the box).
+    pub point: Vec3,
+    /// Unit normal from `i` towards `j`: the direction of the elastic force on `j`.
+    pub normal: Vec3,
+    /// Elastic force on `j` from `i` (`k_e / d`; on `i`: minus this).
+    pub force_el: Vec3,
+    /// Contact-dissipation force on `j` at the state's velocities (zero without CD).
+    pub force_dis: Vec3,
+    /// Perram-Wertheim rescaling factor `mu < 1`.
+    pub mu: Real,
+    /// Minimum-image separation `r_j - r_i`.
+    pub r: Vec3,
+}
+
+/// The contacts of the listed pairs of `state`, in list order: each pair solved again from
+/// its warm start (so equal to the last force evaluation to the solve's accuracy, not
+/// bitwise), the list itself unchanged. Serial, for snapshot times.
+pub fn contact_records(sys: &System, state: &State, list: &NeighborList) -> Vec<ContactRecord> {
+    use crate::force::{EllipsoidFrames, Frames, SpheroidFrames};
+    fn records<F: Frames + Default>(
+        sys: &System,
+        state: &State,
+        list: &NeighborList,
+    ) -> Vec<ContactRecord> {
+        let mut frames = F::default();
+        frames.prepare(&sys.species, state);
+        let mut out = Vec::new();
+        for e in list.pairs() {
+            let mut e = *e;
+            if let Some((p, c)) = crate::force::pair_contact(&frames, sys, state, &mut e) {
+                let f = -p.f_el;
+                out.push(ContactRecord {
+                    i: e.i,
+                    j: e.j,
+                    point: state.pos[e.i as usize] + c.lever_a,
+                    normal: f / f.norm(),
+                    force_el: f,
+                    force_dis: -p.f_dis,
+                    mu: p.mu,
+                    r: p.r,
+                });
+            }
+        }
+        out
+    }
+    if sys.species.all_spheroids() {
+        records::<SpheroidFrames>(sys, state, list)
+    } else {
+        records::<EllipsoidFrames>(sys, state, list)
+    }
+}
+
+/// Per-particle elastic virials `W_i` (energy units): half of each of its contacts' pair
+/// virials, `(1/2) r_ij f_ij^T` in the convention of the pressure tensor (module doc), so that
+/// `sum_i W_i / V` is the elastic pressure tensor `P_el`.
+pub fn particle_virials(n: usize, contacts: &[ContactRecord]) -> Vec<Mat3> {
+    use crate::contact::kernel::virial;
+    use crate::contact::lane::Vec3L;
+    let mut w = vec![Mat3::zeros(); n];
+    for c in contacts {
+        let half =
+            virial(&Vec3L::from_vec3(&c.r), &Vec3L::from_vec3(&-c.force_el)).extract(0) * 0.5;
+        w[c.i as usize] += half;
+        w[c.j as usize] += half;
+    }
+    w
+}

@@ -55,6 +55,17 @@ def check_gsd(path, ex):
     close("gsd velocity", f.particles.velocity, ex["vel"], tol=1e-6)
     close("gsd mass", f.particles.mass, ex["mass"], tol=1e-6)
     close("gsd angular velocity", f.log["particles/angular_velocity"], ex["omega"])
+    if "force" in ex:
+        close("gsd force", f.log["particles/force"], ex["force"])
+        close("gsd torque", f.log["particles/torque"], ex["torque"])
+        nc = int(f.log["contacts/N"][0])
+        if nc != ex["contacts"]:
+            raise AssertionError(f"gsd contacts/N {nc}, expected {ex['contacts']}")
+        for name, cols in [("pair", 2), ("point", 3), ("normal", 3), ("force", 3), ("mu", 1)]:
+            a = np.asarray(f.log["contacts/" + name]).reshape(nc, -1)
+            if a.shape[1] != cols:
+                raise AssertionError(f"gsd contacts/{name} shape {a.shape}")
+        close("gsd contact normals", np.linalg.norm(f.log["contacts/normal"], axis=1), np.ones(nc))
     for k, shape in enumerate(f.particles.type_shapes):
         want = ex["shape"][ex["species"].index(f.particles.types[k])]
         close(f"gsd shape {k}", [shape["a"], shape["b"], shape["c"]], want)

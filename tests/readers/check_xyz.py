@@ -53,6 +53,9 @@ def check_ovito(path, ex):
     close("ovito positions", p.positions[...], ex["pos"])
     close("ovito velocity", p["Velocity"][...], ex["vel"])
     close("ovito angular velocity", p["Angular Velocity"][...], ex["omega"])
+    if "force" in ex:
+        close("ovito force", p["Force"][...], ex["force"])
+        close("ovito torque", p["Torque"][...], ex["torque"])
     # OVITO stores orientations and shapes in single precision.
     close("ovito orientation", p["Orientation"][...], ex["quat"], tol=1e-7)
     types = p.particle_types

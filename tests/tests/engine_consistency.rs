@@ -43,6 +43,13 @@
 //!    r x f_A`, `r = r_B - r_A = -r_ij`), within `1e-12` of `sum |r_ij| |f_ij|`; with CD on
 //!    (`k_d = 0.5`) the same holds for the total torque and `W_el + W_dis`. The total force is
 //!    zero within `1e-12` of `sum_i |f_i|` (Newton's third law in the periodic box).
+//! 6. `contact_records_sum_to_the_forces_and_the_virial`: on sheared states of both mixtures,
+//!    `observe::contact_records` lists exactly the pairs with `mu < 1` of the force evaluation
+//!    (`n_contacts`, the same pairs and `mu` within `1e-12`); its elastic forces, summed on each
+//!    particle with `F_i = -sum f_on_j`, give the backend's per-particle elastic forces without
+//!    CD within `1e-12` of `sum |f|`; its normals are unit vectors along the forces; and the
+//!    per-particle virials of `observe::particle_virials` sum to `virial_el` within `1e-12` of
+//!    `sum |r_ij| |f_ij|`.
 //!
 //! The whole file takes about 20 s in release mode on one core.
 
@@ -712,5 +719,42 @@ fn antisymmetric_virial_equals_total_elastic_torque() {
                 e
             );
         }
+    }
+}
+
+#[test]
+fn contact_records_sum_to_the_forces_and_the_virial() {
+    use spherojam_core::observe::{contact_records, particle_virials};
+    for alpha in [1.3, 0.8] {
+        let mut sim = sheared(256, 0.66, alpha, 1e-3, 200, 3);
+        sim.sys.model.k_d = 0.0;
+        sim.invalidate_forces();
+        let (out, totals) = {
+            let (o, t) = sim.forces();
+            (o.clone(), *t)
+        };
+        let rec = contact_records(&sim.sys, &sim.state, &sim.list);
+        assert_eq!(rec.len(), totals.n_contacts, "alpha {alpha}");
+        let listed: Vec<(u32, u32, f64)> =
+            sim.list.pairs().iter().filter(|e| e.in_contact()).map(|e| (e.i, e.j, e.mu)).collect();
+        for (r, l) in rec.iter().zip(&listed) {
+            assert_eq!((r.i, r.j), (l.0, l.1));
+            assert!((r.mu - l.2).abs() < 1e-12);
+            assert!((r.normal.norm() - 1.0).abs() < 1e-12);
+            assert!(r.normal.dot(&r.force_el) > 0.0);
+        }
+        let mut f = vec![Vec3::zeros(); sim.state.len()];
+        let mut scale = 0.0;
+        for r in &rec {
+            f[r.i as usize] -= r.force_el;
+            f[r.j as usize] += r.force_el;
+            scale += 2.0 * r.force_el.norm();
+        }
+        for (a, b) in f.iter().zip(&out.force) {
+            assert!((a - b).norm() < 1e-12 * scale, "alpha {alpha}: {a:?} vs {b:?}");
+        }
+        let w: Mat3 = particle_virials(sim.state.len(), &rec).iter().sum();
+        let wscale: f64 = rec.iter().map(|r| r.r.norm() * r.force_el.norm()).sum();
+        assert!((w - totals.virial_el).abs().max() < 1e-12 * wscale, "alpha {alpha}");
     }
 }
