@@ -94,6 +94,9 @@ pub struct RunConfig {
     /// directory (`crate::init`); n, phi, the box and the strain come from it.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub init: Option<String>,
+    /// Compress or expand the `init` state affinely to this packing fraction before the run.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub init_phi: Option<f64>,
     /// Force backend.
     pub backend: String,
     /// Threads (0: all cores).
@@ -139,6 +142,7 @@ impl Default for RunConfig {
             checkpoint_every: "10m".into(),
             seed: 1,
             init: None,
+            init_phi: None,
             backend: "auto".into(),
             threads: 0,
             skin: DEFAULT_SKIN,
@@ -166,7 +170,7 @@ pub struct RunArgs {
     #[arg(long, value_name = "DIR", conflicts_with_all = [
         "config", "force", "n", "phi", "alpha", "size_ratio", "big_fraction", "ke", "kd",
         "dissipation", "dynamics", "shear_rate", "steps", "dt",
-        "sample_every", "snapshot_every", "gsd", "per_particle", "checkpoint_every", "seed", "init", "backend", "threads", "out",
+        "sample_every", "snapshot_every", "gsd", "per_particle", "checkpoint_every", "seed", "init", "init_phi", "backend", "threads", "out",
         "relax_p_stop", "relax_time_max", "fit_p_min", "fit_p_max",
     ])]
     pub resume: Option<PathBuf>,
@@ -243,6 +247,9 @@ pub struct RunArgs {
     /// and the strain come from it, and --strain is sheared on from there.
     #[arg(long, value_name = "FILE")]
     pub init: Option<PathBuf>,
+    /// With --init: compress or expand the state affinely to this packing fraction first.
+    #[arg(long = "init-phi", value_name = "PHI")]
+    pub init_phi: Option<f64>,
     /// Force backend: serial, rayon, simd, rayon-simd or auto (times each on the run's state) [auto].
     #[arg(long)]
     pub backend: Option<String>,
@@ -338,6 +345,9 @@ impl RunArgs {
         }
         if self.gsd {
             c.gsd = true;
+        }
+        if let Some(p) = self.init_phi {
+            c.init_phi = Some(p);
         }
         if self.per_particle {
             c.per_particle = true;
@@ -601,12 +611,22 @@ impl RunConfig {
         let mut c = c.clone();
         let init = match &c.init {
             Some(path) => {
-                let init = crate::init::read(Path::new(path))?;
-                let phi = init.check(&table)?;
+                let mut init = crate::init::read(Path::new(path))?;
+                let mut phi = init.check(&table)?;
+                if let Some(target) = c.init_phi {
+                    if !(target > 0.0 && target < 1.0) {
+                        return Err(range_err("init_phi", "in (0, 1)", target));
+                    }
+                    init.rescale(phi, target, c.shear_rate);
+                    phi = init.check(&table)?;
+                }
                 (c.n, c.phi, mixture.n, mixture.phi) =
                     (init.state.len(), phi, init.state.len(), phi);
                 boxx = init.boxx(c.shear_rate)?;
                 Some(std::sync::Arc::new(init))
+            }
+            None if c.init_phi.is_some() => {
+                return Err(CliError::Input("init_phi needs init (a state to compress)".into()));
             }
             None => None,
         };

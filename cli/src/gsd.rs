@@ -422,3 +422,169 @@ impl Trajectory {
         self.write_at(0, &h)
     }
 }
+
+/// The last frame of a GSD file in HOOMD's schema (written by spherojam or HOOMD-blue), in
+/// spherojam's frame: positions shifted by `L/2` out of HOOMD's centred cell (to be wrapped into
+/// the Lees-Edwards cell by the caller), quaternions `x y z w`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GsdFrame {
+    /// Box lengths.
+    pub lengths: Vec3,
+    /// Lees-Edwards offset `xy L_y`.
+    pub offset: f64,
+    /// `log/spherojam/strain` when present.
+    pub strain: Option<f64>,
+    /// Type names.
+    pub types: Vec<String>,
+    /// Type per particle.
+    pub typeid: Vec<u32>,
+    /// Semi-axes per type (`type_shapes` of type Ellipsoid), when present.
+    pub shapes: Vec<Option<Vec3>>,
+    /// Positions.
+    pub pos: Vec<Vec3>,
+    /// Orientations.
+    pub quat: Vec<spherojam_core::Quat>,
+    /// Velocities, when present.
+    pub vel: Option<Vec<Vec3>>,
+    /// Angular velocities (`log/particles/angular_velocity`), when present.
+    pub omega: Option<Vec<Vec3>>,
+}
+
+/// Reads the last frame of a GSD file (a chunk absent from it is taken from frame 0, as
+/// HOOMD's schema says).
+pub fn read_last_frame(bytes: &[u8]) -> Result<GsdFrame, String> {
+    let u64_at = |o: usize| -> Result<u64, String> {
+        bytes
+            .get(o..o + 8)
+            .map(|b| u64::from_le_bytes(b.try_into().unwrap()))
+            .ok_or_else(|| "truncated GSD file".to_string())
+    };
+    if bytes.len() < HEADER as usize || u64_at(0)? != MAGIC {
+        return Err("not a GSD file (or a truncated one)".into());
+    }
+    let version = u32::from_le_bytes(bytes[44..48].try_into().unwrap());
+    if version >> 16 != 2 {
+        return Err(format!(
+            "GSD file version {}.{}: only 2.x is read",
+            version >> 16,
+            version & 0xffff
+        ));
+    }
+    let (index_at, allocated) = (u64_at(8)? as usize, u64_at(16)? as usize);
+    let (names_at, names_n) = (u64_at(24)? as usize, u64_at(32)? as usize);
+    let names_block =
+        bytes.get(names_at..names_at + 64 * names_n).ok_or("truncated GSD name list")?;
+    let names: Vec<&str> = names_block
+        .split(|&b| b == 0)
+        .take_while(|s| !s.is_empty())
+        .map(|s| std::str::from_utf8(s).unwrap_or(""))
+        .collect();
+    let mut entries = Vec::new();
+    for k in 0..allocated {
+        let o = index_at + 32 * k;
+        let e = bytes.get(o..o + 32).ok_or("truncated GSD index")?;
+        let location = u64::from_le_bytes(e[16..24].try_into().unwrap());
+        if location == 0 {
+            break;
+        }
+        entries.push(Entry {
+            frame: u64::from_le_bytes(e[0..8].try_into().unwrap()),
+            n: u64::from_le_bytes(e[8..16].try_into().unwrap()),
+            location,
+            m: u32::from_le_bytes(e[24..28].try_into().unwrap()),
+            id: u16::from_le_bytes(e[28..30].try_into().unwrap()),
+            kind: e[30],
+        });
+    }
+    let last = entries.last().map(|e| e.frame).ok_or("a GSD file without frames")?;
+    let find = |name: &str| -> Option<(Entry, &[u8])> {
+        let id = names.iter().position(|n| *n == name)? as u16;
+        let e = entries
+            .iter()
+            .find(|e| e.frame == last && e.id == id)
+            .or_else(|| entries.iter().find(|e| e.frame == 0 && e.id == id))?;
+        let len = (e.n * u64::from(e.m) * type_size(e.kind)) as usize;
+        Some((*e, bytes.get(e.location as usize..e.location as usize + len)?))
+    };
+    let reals = |name: &str| -> Option<Vec<f64>> {
+        let (e, b) = find(name)?;
+        match e.kind {
+            F32 => Some(
+                b.chunks(4).map(|c| f32::from_le_bytes(c.try_into().unwrap()) as f64).collect(),
+            ),
+            F64 => Some(b.chunks(8).map(|c| f64::from_le_bytes(c.try_into().unwrap())).collect()),
+            _ => None,
+        }
+    };
+    let strings = |name: &str| -> Option<Vec<String>> {
+        let (e, b) = find(name)?;
+        Some(
+            b.chunks(e.m as usize)
+                .map(|r| {
+                    String::from_utf8_lossy(r.split(|&c| c == 0).next().unwrap_or(&[])).into_owned()
+                })
+                .collect(),
+        )
+    };
+    let need = |name: &str| format!("the GSD file has no {name}");
+    let bx = reals("configuration/box").ok_or_else(|| need("configuration/box"))?;
+    if bx.len() != 6 || bx[4] != 0.0 || bx[5] != 0.0 {
+        return Err(format!("the box {bx:?} must have xz = yz = 0 (a Lees-Edwards cell)"));
+    }
+    let lengths = Vec3::new(bx[0], bx[1], bx[2]);
+    let types = strings("particles/types").ok_or_else(|| need("particles/types"))?;
+    let (e, b) = find("particles/typeid").ok_or_else(|| need("particles/typeid"))?;
+    if e.kind != U32 {
+        return Err("particles/typeid must be uint32".into());
+    }
+    let typeid: Vec<u32> = b.chunks(4).map(|c| u32::from_le_bytes(c.try_into().unwrap())).collect();
+    let n = typeid.len();
+    let triples = |v: Vec<f64>, what: &str| -> Result<Vec<Vec3>, String> {
+        if v.len() != 3 * n {
+            return Err(format!("{what} has {} values for {n} particles", v.len()));
+        }
+        Ok(v.chunks(3).map(|c| Vec3::new(c[0], c[1], c[2])).collect())
+    };
+    let centred = triples(
+        reals("particles/position").ok_or_else(|| need("particles/position"))?,
+        "particles/position",
+    )?;
+    let pos = centred.iter().map(|p| p + lengths * 0.5).collect();
+    let quat = match reals("particles/orientation") {
+        Some(q) if q.len() == 4 * n => q
+            .chunks(4)
+            .map(|c| spherojam_core::Quat { w: c[0], x: c[1], y: c[2], z: c[3] })
+            .collect(),
+        Some(_) => return Err("particles/orientation has the wrong length".into()),
+        None => vec![spherojam_core::Quat::IDENTITY; n],
+    };
+    let vel = reals("particles/velocity").map(|v| triples(v, "particles/velocity")).transpose()?;
+    let omega = reals("log/particles/angular_velocity")
+        .map(|v| triples(v, "log/particles/angular_velocity"))
+        .transpose()?;
+    let shapes = strings("particles/type_shapes")
+        .map(|s| {
+            s.iter()
+                .map(|j| {
+                    let v: serde_json::Value = serde_json::from_str(j).ok()?;
+                    (v["type"] == "Ellipsoid").then(|| {
+                        Some(Vec3::new(v["a"].as_f64()?, v["b"].as_f64()?, v["c"].as_f64()?))
+                    })?
+                })
+                .collect()
+        })
+        .unwrap_or_else(|| vec![None; types.len()]);
+    let strain = reals("log/spherojam/strain").and_then(|v| v.first().copied());
+    Ok(GsdFrame {
+        lengths,
+        offset: bx[3] * lengths.y,
+        strain,
+        types,
+        typeid,
+        shapes,
+        pos,
+        quat,
+        vel,
+        omega,
+    })
+}

@@ -1,6 +1,7 @@
 //! Starting a run from a state on disk (`--init FILE`, TOML key `init`): the last frame of an
-//! extended XYZ file (written by spherojam, OVITO or ASE; see [`crate::xyz::parse`]) or the
-//! final state of a finished run directory (the last frame of its `snapshots.xyz`, which is
+//! extended XYZ file (written by spherojam, OVITO or ASE; see [`crate::xyz::parse`]), of a GSD
+//! file in HOOMD's schema ([`crate::gsd::read_last_frame`]; single precision, so not the
+//! parent's state bit for bit), or the final state of a finished run directory (the last frame of its `snapshots.xyz`, which is
 //! that state bit for bit). The particle count, the box, the strain and the packing fraction
 //! come from the file; the species must be the run's (`small`, `big`, `typeK`) with the run's
 //! semi-axes. Particles without velocities start on the affine flow.
@@ -39,10 +40,10 @@ fn last_frame(text: &str) -> Result<&str, String> {
     while !rest.trim().is_empty() {
         let start = rest;
         let (count, _) = rest.split_once('\n').unwrap_or((rest, ""));
-        let n: usize = count
-            .trim()
-            .parse()
-            .map_err(|_| format!("line {line_no}: expected a particle count, got {count:?}"))?;
+        let n: usize = count.trim().parse().map_err(|_| {
+            let shown: String = count.chars().take(40).collect();
+            format!("line {line_no}: expected a particle count, got {shown:?}")
+        })?;
         for _ in 0..n + 2 {
             rest = rest.split_once('\n').map(|(_, r)| r).ok_or("truncated frame")?;
         }
@@ -68,8 +69,17 @@ pub fn read(path: &Path) -> Result<InitState, CliError> {
     } else {
         path.to_path_buf()
     };
-    let text = std::fs::read_to_string(&file)
-        .map_err(|source| CliError::Read { path: file.clone(), source })?;
+    let bytes =
+        std::fs::read(&file).map_err(|source| CliError::Read { path: file.clone(), source })?;
+    if bytes.starts_with(&0x65DF_65DF_65DF_65DFu64.to_le_bytes()) {
+        return from_gsd(path, &file, &bytes);
+    }
+    let text = String::from_utf8(bytes).map_err(|_| {
+        CliError::Input(format!(
+            "init: {}: neither UTF-8 text (extended XYZ) nor a GSD file",
+            file.display()
+        ))
+    })?;
     let bad = |why: String| {
         CliError::Input(format!("init: {}: {why} (expected an extended XYZ frame)", file.display()))
     };
@@ -96,6 +106,49 @@ pub fn read(path: &Path) -> Result<InitState, CliError> {
         strain,
         state: frame.state,
         shapes: frame.shapes,
+        has_velocities,
+    })
+}
+
+/// The last frame of a GSD file as a starting state.
+fn from_gsd(source: &Path, file: &Path, bytes: &[u8]) -> Result<InitState, CliError> {
+    let bad = |why: String| CliError::Input(format!("init: {}: {why}", file.display()));
+    let f = crate::gsd::read_last_frame(bytes).map_err(bad)?;
+    let mut species = Vec::with_capacity(f.typeid.len());
+    for &t in &f.typeid {
+        let name =
+            f.types.get(t as usize).ok_or_else(|| bad(format!("typeid {t} beyond the types")))?;
+        species.push(
+            xyz::species_index(name)
+                .ok_or_else(|| bad(format!("type {name} is not small, big or typeK")))?,
+        );
+    }
+    let shapes = f
+        .typeid
+        .iter()
+        .map(|&t| f.shapes.get(t as usize).copied().flatten().unwrap_or(Vec3::zeros()))
+        .collect();
+    // Into the Lees-Edwards cell (single precision can leave a particle just outside).
+    let mut boxx = LeesEdwards::new(f.lengths, 0.0).map_err(|e| bad(e.to_string()))?;
+    boxx.set_strain(f.offset / f.lengths.y);
+    let n = f.pos.len();
+    let mut pos = f.pos.clone();
+    for p in &mut pos {
+        boxx.wrap(p, &mut Vec3::zeros());
+    }
+    let has_velocities = f.vel.is_some();
+    Ok(InitState {
+        source: source.to_path_buf(),
+        lengths: f.lengths,
+        strain: f.strain.unwrap_or(f.offset / f.lengths.y),
+        state: State {
+            pos,
+            vel: f.vel.unwrap_or_else(|| vec![Vec3::zeros(); n]),
+            quat: f.quat,
+            omega: f.omega.unwrap_or_else(|| vec![Vec3::zeros(); n]),
+            species,
+        },
+        shapes,
         has_velocities,
     })
 }
@@ -149,6 +202,18 @@ impl InitState {
             )));
         }
         Ok(volume / (l.x * l.y * l.z))
+    }
+
+    /// Compresses or expands the state affinely from packing fraction `from` to `to`: box
+    /// lengths and positions scaled by `(from / to)^(1/3)` (the strain kept, so the image offset
+    /// scales with `L_y`), velocities keeping their part relative to the affine flow of `rate`.
+    pub fn rescale(&mut self, from: f64, to: f64, rate: f64) {
+        let s = (from / to).cbrt();
+        self.lengths *= s;
+        for (p, v) in self.state.pos.iter_mut().zip(&mut self.state.vel) {
+            v.x += rate * (s - 1.0) * p.y;
+            *p *= s;
+        }
     }
 
     /// The box at the frame's strain, for shear rate `rate`.

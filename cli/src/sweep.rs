@@ -224,7 +224,12 @@ impl Sweep {
             .as_ref()
             .map(|t| toml::to_string(t).expect("table serialises"))
             .unwrap_or_default();
-        let base: RunConfig = parse_config(&base_text, &format!("{origin} [run]"))?;
+        let mut base: RunConfig = parse_config(&base_text, &format!("{origin} [run]"))?;
+        // A relative `init` is relative to the spec, like `dir`.
+        if let Some(i) = &base.init {
+            let p = base_dir.join(i);
+            base.init = Some(std::path::absolute(&p).unwrap_or(p).display().to_string());
+        }
         for k in spec.grid.keys() {
             if !AXES.contains(&k.as_str()) {
                 return Err(CliError::Input(format!(
@@ -240,8 +245,19 @@ impl Sweep {
             }
         };
         let alphas = axis("alpha", base.alpha)?;
-        let ns = axis("n", base.n as f64)?;
-        let phis = axis("phi", base.phi)?;
+        let (mut ns, mut phis) = (axis("n", base.n as f64)?, axis("phi", base.phi)?);
+        if base.init.is_some() {
+            // The particle count and packing fraction come from the starting state.
+            if spec.grid.contains_key("n") || spec.grid.contains_key("phi") {
+                return Err(CliError::Input(format!(
+                    "{origin}: with [run] init, n and phi come from the state: remove grid.n and grid.phi (set init_phi to compress it)"
+                )));
+            }
+            let from = base
+                .validate(protocol)
+                .map_err(|e| CliError::Input(format!("{origin} [run]: {e}")))?;
+            (ns, phis) = (vec![from.config.n as f64], vec![from.config.phi]);
+        }
         let rates = axis("shear_rate", base.shear_rate)?;
         let seeds = axis("seed", base.seed as f64)?;
         for (k, vals, max) in

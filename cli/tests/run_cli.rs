@@ -406,6 +406,38 @@ fn init_starts_from_a_state_and_refuses_files_that_do_not_fit() {
     for (v, p) in fc.state.vel.iter().zip(&fc.state.pos) {
         assert_eq!((v.x, v.y, v.z), (1e-2 * p.y, 0.0, 0.0), "not on the affine flow");
     }
+    // A GSD trajectory (single precision): the start is the parent's final state to 1e-6.
+    let g = root.join("g");
+    assert!(
+        bin()
+            .arg("shear")
+            .args(SMALL)
+            .arg("--gsd")
+            .arg("--out")
+            .arg(&g)
+            .status()
+            .unwrap()
+            .success()
+    );
+    let d = root.join("d");
+    let st = bin()
+        .args(["shear", "--steps", "0", "--shear-rate", "1e-2", "--quiet", "--init"])
+        .arg(g.join("trajectory.gsd"))
+        .arg("--out")
+        .arg(&d)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let fg = xyz::parse(&String::from_utf8(read(&g.join("snapshots.xyz"))).unwrap()).unwrap();
+    let fd = xyz::parse(&String::from_utf8(read(&d.join("snapshots.xyz"))).unwrap()).unwrap();
+    let (fg, fd) = (fg.last().unwrap(), fd.last().unwrap());
+    assert_eq!(fg.state.species, fd.state.species);
+    for i in 0..fg.state.len() {
+        assert!((fg.state.pos[i] - fd.state.pos[i]).norm() < 1e-5, "position {i}");
+        assert!((fg.state.vel[i] - fd.state.vel[i]).norm() < 1e-6, "velocity {i}");
+        assert_eq!(fg.state.omega[i], fd.state.omega[i], "angular velocity {i} (double)");
+    }
+    assert_eq!(keys_strain(fg), keys_strain(fd), "strain (double in the log)");
     // Files that do not fit.
     let lines: Vec<&str> = text.lines().collect();
     let edit = |k: usize, f: &dyn Fn(&str) -> String| {
@@ -448,6 +480,62 @@ fn init_starts_from_a_state_and_refuses_files_that_do_not_fit() {
         assert!(err.contains(needle), "{err:?} lacks {needle:?}");
         assert_eq!(err.trim_end().lines().count(), 1, "{err}");
         assert!(!out.exists(), "{needle}: wrote {}", out.display());
+    }
+    // Compressed to phi = 0.62 on the way in: the box scaled by (0.6 / 0.62)^(1/3).
+    let e = root.join("e62");
+    let st = bin()
+        .args([
+            "shear",
+            "--steps",
+            "0",
+            "--shear-rate",
+            "1e-2",
+            "--quiet",
+            "--init-phi",
+            "0.62",
+            "--init",
+        ])
+        .arg(&a)
+        .arg("--out")
+        .arg(&e)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let toml = String::from_utf8(read(&e.join("run.toml"))).unwrap();
+    let phi: f64 = toml.lines().find_map(|l| l.strip_prefix("phi = ")).unwrap().parse().unwrap();
+    assert!((phi - 0.62).abs() < 1e-12, "phi {phi}");
+    let fe = xyz::parse(&String::from_utf8(read(&e.join("snapshots.xyz"))).unwrap()).unwrap();
+    let scale = (0.6f64 / 0.62).cbrt();
+    assert!((fe.last().unwrap().lattice[0] / fa.lattice[0] - scale).abs() < 1e-12);
+    for (args, needle) in [
+        (vec!["--init-phi", "1.2", "--init", a.to_str().unwrap()], "init_phi must be in (0, 1)"),
+        (vec!["--init-phi", "0.6"], "init_phi needs init"),
+    ] {
+        let o = bin().arg("shear").args(&args).arg("--out").arg(root.join("x")).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(err.contains(needle), "{err:?} lacks {needle:?}");
+    }
+    // A truncated GSD file, and a binary file that is neither format.
+    let gsd = read(&g.join("trajectory.gsd"));
+    for (k, (bytes, needle)) in
+        [(&gsd[..300], "truncated GSD"), (&[0xffu8, 0xfe, 0, 1][..], "neither UTF-8")]
+            .iter()
+            .enumerate()
+    {
+        let f = root.join(format!("bin{k}"));
+        std::fs::write(&f, bytes).unwrap();
+        let o = bin()
+            .args(["shear", "--quiet", "--init"])
+            .arg(&f)
+            .arg("--out")
+            .arg(root.join("bin"))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(err.contains(needle), "{err:?} lacks {needle:?}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{err}");
     }
     // A shape that is not the run's, and a run directory that has not finished.
     let o = bin()

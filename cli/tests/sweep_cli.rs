@@ -7,6 +7,8 @@
 //!   where it says, and gives the same table;
 //! * concurrent sweeps and SLURM tasks on one spec run distinct points, none fails, a killed
 //!   one's claim is taken over, and the table is that of a single sweep;
+//! * a sweep with `[run] init` runs a shear-rate ladder from one state (n and phi from it;
+//!   a grid over them refused);
 //! * bad specs are one-line errors with exit code 2 that write nothing.
 
 use std::path::{Path, PathBuf};
@@ -246,6 +248,34 @@ fn slurm_job_array_runs_on_a_real_cluster() {
         assert!(log.exists(), "no log {}", log.display());
     }
     assert_eq!(table(&root.join("s.sweep")), reference, "the job array's table");
+}
+
+#[test]
+fn a_sweep_runs_a_shear_rate_ladder_from_one_state() {
+    let root = scratch("ladder");
+    let parent = root.join("steady");
+    let st = bin()
+        .args(["shear", "--n", "64", "--phi", "0.61", "--shear-rate", "1e-2", "--strain", "0.2"])
+        .args(["--quiet", "--out"])
+        .arg(&parent)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let spec = write_spec(
+        &root,
+        "[grid]\nshear_rate = [1e-2, 3e-3, 1e-3]\n[run]\ninit = \"steady\"\nstrain = 0.02\nsample_every = 10\n",
+    );
+    let o = bin().arg("sweep").arg(&spec).arg("--quiet").output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let t = table(&root.join("s.sweep"));
+    assert_eq!(t.lines().count(), 4, "{t}");
+    for row in t.lines().skip(1) {
+        assert!(row.contains(",shear,64,0.6099999999999999,"), "n and phi from the state: {row}");
+    }
+    let spec = write_spec(&root, "[grid]\nphi = [0.6, 0.62]\n[run]\ninit = \"steady\"\n");
+    let o = bin().arg("sweep").arg(&spec).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("n and phi come from the state"));
 }
 
 #[test]
