@@ -197,6 +197,10 @@ fn snapshots_read_right_in_ase_ovito_and_gsd() {
     let frames = xyz::parse(&String::from_utf8(read(&a.join("snapshots.xyz"))).unwrap()).unwrap();
     let last = frames.last().unwrap();
     let l = &last.lattice;
+    // The run's nematic order of the final state: column s2 of the last row.
+    let ts = String::from_utf8(read(&a.join("timeseries.csv"))).unwrap();
+    let col = ts.lines().next().unwrap().split(',').position(|c| c == "s2 [1]").unwrap();
+    let s2: f64 = ts.lines().last().unwrap().split(',').nth(col).unwrap().parse().unwrap();
     // Output on request changes no result.
     let plain = a.with_file_name("plain");
     assert!(bin().arg("shear").args(SMALL).arg("--out").arg(&plain).status().unwrap().success());
@@ -232,6 +236,7 @@ fn snapshots_read_right_in_ase_ovito_and_gsd() {
         "force": v3(&forces.force),
         "torque": v3(&forces.torque),
         "contacts": contacts,
+        "s2": s2,
     });
     let ex = a.join("expected.json");
     std::fs::write(&ex, serde_json::to_vec(&expected).unwrap()).unwrap();

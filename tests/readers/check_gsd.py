@@ -1,11 +1,11 @@
 #!/usr/bin/env python3
-"""Reads the last frame of a spherojam GSD trajectory with the `gsd` package (HOOMD schema)
-and with OVITO, and checks it against the run's own values.
+"""Reads the last frame of a spherojam GSD trajectory with the `gsd` package (HOOMD schema),
+freud and OVITO, and checks it against the run's own values.
 
 usage: check_gsd.py trajectory.gsd EXPECTED.json
 
 EXPECTED.json as for check_xyz.py, plus `lengths` (L_x, L_y, L_z), `offset` (Lees-Edwards),
-`step` and `strain`. The schema's chunks are single precision (tolerance 1e-6 relative);
+`step`, `strain` and `s2` (the run's nematic order of the frame, which freud's must match). The schema's chunks are single precision (tolerance 1e-6 relative);
 spherojam's log chunks are double. Positions must lie in HOOMD's tilted, centred cell and be
 an image of the run's (shifted by a multiple of L_x along x). Readers that are not installed
 are skipped, unless SPHEROJAM_REQUIRE_READERS=1 (CI), where that fails.
@@ -74,6 +74,22 @@ def check_gsd(path, ex):
     return f"gsd {gsd.version.version}"
 
 
+def check_freud(path, ex):
+    import freud
+    import gsd.hoomd
+
+    with gsd.hoomd.open(path) as t:
+        f = t[len(t) - 1]
+    q = np.asarray(f.particles.orientation, dtype=float)
+    w, x, y, z = q.T
+    # The body x axis (the spheroid's symmetry axis) in the world frame.
+    u = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)], axis=1)
+    nematic = freud.order.Nematic()
+    nematic.compute(u)
+    close("freud nematic order vs s2", [nematic.order], [ex["s2"]], tol=1e-5)
+    return f"freud {freud.__version__}"
+
+
 def check_ovito(path, ex):
     import ovito
     from ovito.io import import_file
@@ -101,7 +117,7 @@ def main():
         ex = json.load(f)
     require = os.environ.get("SPHEROJAM_REQUIRE_READERS") == "1"
     checked, skipped = [], []
-    for name, check in [("gsd", check_gsd), ("ovito", check_ovito)]:
+    for name, check in [("gsd", check_gsd), ("freud", check_freud), ("ovito", check_ovito)]:
         try:
             __import__(name)
         except ImportError:
