@@ -18,7 +18,8 @@ use spherojam_core::{Mat3, Quat, Vec3};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-const MAGIC: &[u8; 8] = b"SPHJCKPT";
+/// First bytes of every checkpoint file.
+pub const MAGIC: &[u8; 8] = b"SPHJCKPT";
 /// Format version of the checkpoint files.
 pub const VERSION: u32 = 3;
 /// File name of the newest checkpoint.

@@ -1,7 +1,8 @@
 //! Starting a run from a state on disk (`--init FILE`, TOML key `init`): the last frame of an
 //! extended XYZ file (written by spherojam, OVITO or ASE; see [`crate::xyz::parse`]), of a GSD
 //! file in HOOMD's schema ([`crate::gsd::read_last_frame`]; single precision, so not the
-//! parent's state bit for bit), or the final state of a finished run directory (the last frame of its `snapshots.xyz`, which is
+//! parent's state bit for bit), a checkpoint file (`checkpoint.bin`: its state bit for bit,
+//! with the box and strain of its run), or the final state of a finished run directory (the last frame of its `snapshots.xyz`, which is
 //! that state bit for bit). The particle count, the box, the strain and the packing fraction
 //! come from the file; the species must be the run's (`small`, `big`, `typeK`) with the run's
 //! semi-axes. Particles without velocities start on the affine flow.
@@ -74,6 +75,9 @@ pub fn read(path: &Path) -> Result<InitState, CliError> {
     if bytes.starts_with(&0x65DF_65DF_65DF_65DFu64.to_le_bytes()) {
         return from_gsd(path, &file, &bytes);
     }
+    if bytes.starts_with(crate::checkpoint::MAGIC) {
+        return from_checkpoint(path, &file, &bytes);
+    }
     let text = String::from_utf8(bytes).map_err(|_| {
         CliError::Input(format!(
             "init: {}: neither UTF-8 text (extended XYZ) nor a GSD file",
@@ -107,6 +111,47 @@ pub fn read(path: &Path) -> Result<InitState, CliError> {
         state: frame.state,
         shapes: frame.shapes,
         has_velocities,
+    })
+}
+
+/// The state of a checkpoint (bit for bit), with the box and strain of its run: the box of
+/// the run's configuration (or of its own `init`), the strain where its step had taken it.
+fn from_checkpoint(source: &Path, file: &Path, bytes: &[u8]) -> Result<InitState, CliError> {
+    let ck = crate::checkpoint::decode(bytes, file)?;
+    let origin = format!("init: the configuration in {}", file.display());
+    let cfg = crate::config::parse_config(&ck.config_toml, &origin)?;
+    let res = cfg.validate(crate::config::Protocol::Shear)?;
+    let lengths = match &res.init {
+        Some(parent) => parent.lengths,
+        None => {
+            let (_, boxx, _) =
+                res.mixture.build(0.0).map_err(|e| CliError::Input(format!("{origin}: {e}")))?;
+            boxx.lengths()
+        }
+    };
+    let s = &ck.snap;
+    // As `Simulation::strain_at`.
+    let strain = s.strain_base + (s.step - s.step_base) as f64 * s.shear_rate * cfg.dt;
+    let (table, _, _) =
+        res.mixture.build(0.0).map_err(|e| CliError::Input(format!("{origin}: {e}")))?;
+    let shapes = s
+        .state
+        .species
+        .iter()
+        .map(|&k| {
+            table
+                .species
+                .get(k as usize)
+                .map_or(Vec3::zeros(), |sp| Vec3::new(sp.shape.a, sp.shape.b, sp.shape.c))
+        })
+        .collect();
+    Ok(InitState {
+        source: source.to_path_buf(),
+        lengths,
+        strain,
+        state: s.state.clone(),
+        shapes,
+        has_velocities: true,
     })
 }
 

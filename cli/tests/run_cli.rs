@@ -201,6 +201,42 @@ fn snapshots_read_right_in_ase_ovito_and_gsd() {
     let ts = String::from_utf8(read(&a.join("timeseries.csv"))).unwrap();
     let col = ts.lines().next().unwrap().split(',').position(|c| c == "s2 [1]").unwrap();
     let s2: f64 = ts.lines().last().unwrap().split(',').nth(col).unwrap().parse().unwrap();
+    // A round trip through the gsd package: a HOOMD frame it writes starts a run.
+    let has_gsd = Command::new("python3")
+        .args(["-c", "import gsd.hoomd"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if has_gsd {
+        let copy = a.with_file_name("hoomd.gsd");
+        let py = "import sys, gsd.hoomd\nwith gsd.hoomd.open(sys.argv[1]) as t:\n    f = t[len(t) - 1]\nf.log = {}\nwith gsd.hoomd.open(sys.argv[2], 'w') as o:\n    o.append(f)\n";
+        let o = Command::new("python3")
+            .args(["-c", py])
+            .arg(a.join("trajectory.gsd"))
+            .arg(&copy)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let h = a.with_file_name("from-hoomd");
+        let st = bin()
+            .args(["shear", "--steps", "0", "--shear-rate", "1e-2", "--quiet", "--init"])
+            .arg(&copy)
+            .arg("--out")
+            .arg(&h)
+            .status()
+            .unwrap();
+        assert!(st.success(), "a GSD file written by the gsd package does not start a run");
+        let fh = xyz::parse(&String::from_utf8(read(&h.join("snapshots.xyz"))).unwrap()).unwrap();
+        let fh = fh.last().unwrap();
+        for i in 0..fh.state.len() {
+            assert!((fh.state.pos[i] - last.state.pos[i]).norm() < 1e-5, "position {i}");
+        }
+    } else {
+        assert!(
+            std::env::var("SPHEROJAM_REQUIRE_READERS").as_deref() != Ok("1"),
+            "SPHEROJAM_REQUIRE_READERS=1 but the gsd package is missing"
+        );
+        eprintln!("SKIPPED the gsd round trip: no gsd package");
+    }
     // Output on request changes no result.
     let plain = a.with_file_name("plain");
     assert!(bin().arg("shear").args(SMALL).arg("--out").arg(&plain).status().unwrap().success());
@@ -486,6 +522,21 @@ fn init_starts_from_a_state_and_refuses_files_that_do_not_fit() {
         assert_eq!(err.trim_end().lines().count(), 1, "{err}");
         assert!(!out.exists(), "{needle}: wrote {}", out.display());
     }
+    // A checkpoint: the state bit for bit, with its run's box and strain.
+    let k = root.join("k");
+    let st = bin()
+        .args(["shear", "--steps", "0", "--shear-rate", "1e-2", "--quiet", "--init"])
+        .arg(a.join("checkpoint.bin"))
+        .arg("--out")
+        .arg(&k)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let fk = xyz::parse(&String::from_utf8(read(&k.join("snapshots.xyz"))).unwrap()).unwrap();
+    let fk = fk.last().unwrap();
+    assert_eq!(fk.state, fa.state, "the checkpoint's state");
+    assert_eq!(fk.lattice, fa.lattice, "the checkpoint's box and offset");
+    assert_eq!(keys_strain(fk), keys_strain(fa));
     // Compressed to phi = 0.62 on the way in: the box scaled by (0.6 / 0.62)^(1/3).
     let e = root.join("e62");
     let st = bin()
