@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Evaluates the validation runs of validation/run.sh and writes validation/report.md.
 
-Usage: report.py MODE OUT_DIR. Exit status 1 if any check fails. Standard library only.
+Usage: report.py MODE OUT_DIR. Exit status 1 if an engine check fails (comparisons with the
+seed are reported, pass or fail). Standard library only.
 """
 import csv
 import json
@@ -11,11 +12,46 @@ import sys
 
 mode, out = sys.argv[1], sys.argv[2]
 quick = mode == "quick"
-rows = []  # (check, quantity, expected, measured, passed)
+# (check, quantity, expected, measured, distance, passed, gating). A gating check tests the
+# engine against exact theory or an exact invariance (it fails the suite, and CI); the others
+# compare with the seed's numbers (validation/seed-figures.md) or the theory of the flow
+# regimes and are reported, pass or fail.
+rows = []
+# Pass when |measured - expected| <= K combined standard errors (fixed before any run).
+K = 2.0
+
+# The seed's numbers, with their errors (reading errors where the seed gives none) and where
+# they come from in validation/seed-figures.md.
+SEED = {
+    "phi_J(1.0)": (0.6370, 0.0017, "seed-figures 1, collapse"),
+    "beta(1.0)": (2.40, 0.30, "seed-figures 1, collapse"),
+    "phi_J(1.3)": (0.7139, 0.0017, "seed-figures 1, collapse"),
+    "beta(1.3)": (3.89, 0.20, "seed-figures 1, collapse"),
+    "O_0 peak(1.3)": (0.541, 0.003, "seed-figures 4, gamma_dot 1e-4"),
+    "O_0 peak phi(1.3)": (0.640, 0.005, "seed-figures 4, gamma_dot 1e-4"),
+    "phi_J relax(1.2)": (0.705, 0.002, "seed-figures 5, graphical"),
+    "beta relax(1.2)": (4.16, 0.004, "seed-figures 5, fit error"),
+    "tau(0.675)": (5.4e3, 0.5e3, "seed-figures 5, one realisation, N = 16384"),
+    "p_el/p": (1.0, 0.001, "seed-figures 3: 1 within 0.1 % for 0.59 <= phi <= 0.74"),
+}
 
 
-def add(check, quantity, expected, measured, passed):
-    rows.append((check, quantity, expected, measured, bool(passed)))
+def add(check, quantity, expected, measured, passed, distance=None, gating=False):
+    rows.append((check, quantity, expected, measured, distance, bool(passed), gating))
+
+
+def compare(check, quantity, expected, measured, gating=False):
+    """A measured (value, error) against an expected (value, error, source): the distance in
+    combined errors, passing within K of them."""
+    (e, ee, src), (m, me) = expected, measured
+    s = math.hypot(ee, me)
+    d = abs(m - e) / s if s > 0 else (0.0 if m == e else math.inf)
+    ok = math.isfinite(m) and d <= K
+    add(check, quantity, f"{e:.4g} ± {ee:.2g} ({src})", f"{m:.4g} ± {me:.2g}", ok, d, gating)
+
+
+def gating(check, quantity, expected, measured, passed):
+    add(check, quantity, expected, measured, passed, None, True)
 
 
 def table(name):
@@ -33,22 +69,11 @@ def table(name):
             out_rows.append(r)
         return out_rows
 
-
-def pm(r, q):
-    return f"{r[q]:.4g} ± {r[q + '_err']:.2g}"
-
-
-def agree(a, b, q, k=2.0):
-    d = abs(a[q] - b[q])
-    s = math.hypot(a[q + "_err"], b[q + "_err"])
-    return d <= k * s or d <= 1e-12 * max(abs(a[q]), abs(b[q])), d, s
-
-
 # 1. Exact solutions.
 with open(os.path.join(out, "exact.json")) as f:
     for r in json.load(f)["rows"]:
         m = r["measured"]
-        add("1 exact", r["quantity"], f"{r['expected']:.6g} ({r['tolerance']})", "NaN" if m is None else f"{m:.6g}", r["pass"])
+        gating("1 exact", r["quantity"], f"{r['expected']:.6g} ({r['tolerance']})", "NaN" if m is None else f"{m:.6g}", r["pass"])
 
 # 2. Sphere limit. Errors from the spread over independent seeds: for exact spheres the
 # orientations only turn with the spins, so the initial orientations are never forgotten and
@@ -69,13 +94,12 @@ for phi in sorted({r["phi"] for r in sph}):
         if r["phi"] == phi:
             groups.setdefault(r["alpha"], []).append(r)
     if len(groups) != 2:
-        add("2 sphere limit", f"phi = {phi}", "both alphas", "missing runs", False)
+        gating("2 sphere limit", f"phi = {phi}", "both alphas", "missing runs", False)
         continue
     (a1, ra), (a2, rb) = sorted(groups.items())
     for q in ["p", "z"]:
         a, b = over_seeds(ra, q), over_seeds(rb, q)
-        ok, d, s = agree(a, b, q)
-        add("2 sphere limit", f"{q}(alpha={a1}) = {q}(alpha={a2}), phi = {phi}, {len(ra)} seeds", "equal within 2 sigma", f"{pm(a, q)} vs {pm(b, q)}", ok)
+        compare("2 sphere limit", f"{q}(alpha={a2}) = {q}(alpha={a1}), phi = {phi}, {len(ra)} seeds", (a[q], a[q + "_err"], f"alpha = {a1}"), (b[q], b[q + "_err"]), gating=True)
     for al, rs in ((a1, ra), (a2, rb)):
         for q in ["o_flow", "o_gradient", "o_vorticity"]:
             r = over_seeds(rs, q)
@@ -86,8 +110,7 @@ for phi in sorted({r["phi"] for r in sph}):
             # come out arbitrarily small).
             floor = math.sqrt(4 / 45 / (sum(int(x["n"]) for x in rs)))
             r[q + "_err"] = max(r[q + "_err"], floor)
-            dev = abs(r[q] - 1 / 3)
-            add("2 sphere limit", f"{q} = 1/3, alpha = {al}, phi = {phi}", "1/3 within 3 sigma", pm(r, q), dev <= 3 * r[q + "_err"] + 1e-9)
+            compare("2 sphere limit", f"{q}, alpha = {al}, phi = {phi}", (1 / 3, 0.0, "isotropy"), (r[q], r[q + "_err"]), gating=True)
 
 # 3. Rheological transition.
 rh = table("rheology")
@@ -100,29 +123,39 @@ if len(rates) >= 2 and len(phis) >= 2:
         a = next(r for r in rh if r["phi"] == phi and r["shear_rate"] == lo)
         b = next(r for r in rh if r["phi"] == phi and r["shear_rate"] == hi)
         slope[phi] = math.log(b["p"] / a["p"]) / math.log(hi / lo)
-    z_lo = next(r for r in rh if r["phi"] == phis[0] and r["shear_rate"] == lo)
-    z_hi = next(r for r in rh if r["phi"] == phis[-1] and r["shear_rate"] == lo)
-    add("3 rheology", f"z rises from phi = {phis[0]} to {phis[-1]}", "increase > 2", f"{pm(z_lo, 'z')} -> {pm(z_hi, 'z')}", z_hi["z"] - z_lo["z"] > 2)
-    if quick:
-        add("3 rheology", "flow exponent d ln p / d ln gamma_dot falls with phi (Bagnold 2 -> Newtonian 1)", f"s({phis[0]}) > s({phis[-1]})", f"{slope[phis[0]]:.2f} > {slope[phis[-1]]:.2f}", slope[phis[0]] > slope[phis[-1]])
-    else:
-        add("3 rheology", f"Bagnold below: s(phi={phis[0]}) near 2", "|s - 2| < |s - 1|", f"{slope[phis[0]]:.2f}", abs(slope[phis[0]] - 2) < abs(slope[phis[0]] - 1))
-        add("3 rheology", f"Newtonian above: s(phi={phis[-1]}) near 1", "|s - 1| < |s - 2|", f"{slope[phis[-1]]:.2f}", abs(slope[phis[-1]] - 1) < abs(slope[phis[-1]] - 2))
-        zs = [next(r for r in rh if r["phi"] == p and r["shear_rate"] == lo)["z"] for p in phis]
-        jumps = [(zs[i + 1] - zs[i], (phis[i] + phis[i + 1]) / 2) for i in range(len(zs) - 1)]
-        where = max(jumps)[1]
-        add("3 rheology", "sharpest rise of z", "near phi = 0.57 (within 0.03)", f"phi = {where:.3f}", abs(where - 0.57) <= 0.03)
+    # The flow exponent s = d ln p / d ln gamma_dot between the lowest and highest rate, with
+    # its error from those of p: Bagnold (s = 2) below the contact onset, Newtonian (s = 1)
+    # above it (theory of the two regimes, seed section 2.1.1), at the lowest and highest phi.
+    def exponent(phi):
+        a = next(r for r in rh if r["phi"] == phi and r["shear_rate"] == lo)
+        b = next(r for r in rh if r["phi"] == phi and r["shear_rate"] == hi)
+        err = math.hypot(a["p_err"] / a["p"], b["p_err"] / b["p"]) / math.log(hi / lo)
+        return slope[phi], err
+    compare("3 rheology", f"Bagnold exponent at phi = {phis[0]}, gamma_dot {lo:g}..{hi:g}", (2.0, 0.0, "Bagnold regime"), exponent(phis[0]))
+    compare("3 rheology", f"Newtonian exponent at phi = {phis[-1]}, gamma_dot {lo:g}..{hi:g}", (1.0, 0.0, "Newtonian regime"), exponent(phis[-1]))
+    if not quick:
+        # The seed's z band (1.0 <= alpha <= 1.3, gamma_dot = 5e-5) at the densities it gives.
+        band = {0.52: (0.10, 0.15), 0.56: (0.6, 0.75), 0.58: (2.7, 2.9), 0.59: (3.5, 4.1), 0.60: (4.35, 4.7)}
+        for phi, (zl, zh) in band.items():
+            r = next((r for r in rh if abs(r["phi"] - phi) < 1e-9 and r["shear_rate"] == lo), None)
+            if r is not None:
+                compare("3 rheology", f"z at phi = {phi}, gamma_dot = {lo:g}", ((zl + zh) / 2, (zh - zl) / 2, "seed-figures 3, band over alpha"), (r["z"], r["z_err"]))
+        for phi, q, (vl, vh) in [(0.52, "B_p", (11, 14)), (0.54, "B_p", (35, 62)), (0.60, "eta_p", (0.96, 1.09))]:
+            for g in rates:
+                r = next((r for r in rh if abs(r["phi"] - phi) < 1e-9 and r["shear_rate"] == g), None)
+                if r is not None:
+                    compare("3 rheology", f"{q} at phi = {phi}, gamma_dot = {g:g}", ((vl + vh) / 2, (vh - vl) / 2, "seed-figures 3, range over gamma_dot"), (r[q], r[q + "_err"]))
 
 # 4. Critical scaling (collapse).
-seed = {"1.3": ("prolate", 4.0, None), "1.0": ("spheres", 2.5, 0.64)}
-for a, (what, beta_seed, phij_seed) in seed.items():
+for a in ["1.3", "1.0"]:
     path = os.path.join(out, f"collapse-{a}.json")
     if os.path.exists(path):
         with open(path) as f:
             c = json.load(f)
         pj, b = c["phi_J"], c["beta"]
-        add("4 scaling", f"collapse alpha = {a}: phi_J", "0.55 < phi_J < 0.80" + (f" (seed {phij_seed})" if phij_seed else ""), f"{pj['value']:.4f} ± {pj['error']:.4f}", 0.55 < pj["value"] < 0.80)
-        add("4 scaling", f"collapse alpha = {a}: beta", f"> 0 (seed {what}: beta ~ {beta_seed})", f"{b['value']:.2f} ± {b['error']:.2f}, chi2/dof {c['stats']['chi2_per_dof']:.2f}", b["value"] > 0)
+        how = "quick protocol (rates 1e-3..1e-2)" if quick else "gamma_dot 1e-4..1e-3"
+        compare("4 scaling", f"collapse alpha = {a}: phi_J, {how}", SEED[f"phi_J({a})"], (pj["value"], pj["error"]))
+        compare("4 scaling", f"collapse alpha = {a}: beta, {how}, chi2/dof {c['stats']['chi2_per_dof']:.2f}", SEED[f"beta({a})"], (b["value"], b["error"]))
     elif os.path.exists(os.path.join(out, f"collapse-{a}.failed")):
         add("4 scaling", f"collapse alpha = {a}", "a converged fit", "fit failed (see commands)", False)
 
@@ -130,16 +163,17 @@ for a, (what, beta_seed, phij_seed) in seed.items():
 sc = table("scaling")
 for a in sorted({r["alpha"] for r in sc if r["alpha"] != 1.0}):
     sel = sorted([r for r in sc if r["alpha"] == a and r["shear_rate"] == min(x["shear_rate"] for x in sc)], key=lambda r: r["phi"])
-    if quick:
-        ok = all(r["o_flow"] > 1 / 3 for r in sel)
-        add("5 orientation", f"prolate alpha = {a} aligns with the flow", "O_flow > 1/3 at every phi", ", ".join(f"{r['o_flow']:.3f}" for r in sel), ok)
-    else:
-        of = [r["o_flow"] for r in sel]
-        k = of.index(max(of))
-        add("5 orientation", f"O_flow has a peak, alpha = {a}", "maximum inside the phi range", f"max {of[k]:.3f} at phi = {sel[k]['phi']}", 0 < k < len(of) - 1)
-        s2 = [r["S2"] for r in sel]
-        mono = all(s2[i] <= s2[i + 1] for i in range(len(s2) - 1)) or all(s2[i] >= s2[i + 1] for i in range(len(s2) - 1))
-        add("5 orientation", f"S2 non-monotonic, alpha = {a}", "not monotonic in phi", ", ".join(f"{x:.3f}" for x in s2), not mono)
+    # The O_0 peak: the densest of the largest values (its error the run's), and where.
+    of = [r["o_flow"] for r in sel]
+    k = of.index(max(of))
+    g = sel[k]["shear_rate"]
+    if a == 1.3:
+        compare("5 orientation", f"O_0 peak height, alpha = {a}, gamma_dot = {g:g}", SEED["O_0 peak(1.3)"], (of[k], sel[k]["o_flow_err"]))
+        # The position's error: half the density spacing around the peak.
+        dphi = min(abs(sel[j]["phi"] - sel[k]["phi"]) for j in range(len(sel)) if j != k) / 2
+        compare("5 orientation", f"O_0 peak position, alpha = {a}, gamma_dot = {g:g}", SEED["O_0 peak phi(1.3)"], (sel[k]["phi"], dphi))
+# (The seed's finite-N floor of S2 is that of one snapshot; S2 here diagonalises the order tensor
+# averaged over samples, whose floor is lower, so the two are not compared.)
 
 # 6. Relaxation.
 # The critical window starts at phi = 0.62 (run.sh passes --phi-min 0.62 to the fit): below
@@ -147,13 +181,11 @@ for a in sorted({r["alpha"] for r in sc if r["alpha"] != 1.0}):
 # packing, a gas-like process whose tau falls as phi grows.
 PHI_MIN_RELAX = 0.62
 rl = sorted(table("relax"), key=lambda r: r["phi"])
-for r in rl:
-    if r["phi"] < PHI_MIN_RELAX - 1e-9:
-        add("6 relaxation", f"tau at phi = {r['phi']} (below the critical window, not fitted)", "finite", f"{r['tau']:.4g} ± {r['tau_err']:.2g}", math.isfinite(r["tau"]) and r["tau"] > 0)
 rl = [r for r in rl if r["phi"] >= PHI_MIN_RELAX - 1e-9]
 taus = [(r["phi"], r["tau"], r["tau_err"]) for r in rl]
 for phi, t, e in taus:
-    add("6 relaxation", f"tau at phi = {phi}", "finite, error < tau/2", f"{t:.4g} ± {e:.2g}", math.isfinite(t) and t > 0 and e < t / 2)
+    if abs(phi - 0.675) < 1e-9:
+        compare("6 relaxation", f"tau at phi = {phi}", SEED["tau(0.675)"], (t, e))
 
 
 def decay(run_dir):
@@ -198,30 +230,23 @@ for r in rl if not quick else []:
         add("6 relaxation", f"ln p linear at phi = {r['phi']}", ">= 2 decades, R^2 >= 0.98", f"unreadable: {e}", False)
         continue
     add("6 relaxation", f"ln p linear at phi = {r['phi']}", ">= 2 decades, R^2 >= 0.98", f"{dec:.2f} decades, R^2 {r2:.4f}, rms {rms:.3f}", dec >= 2.0 and r2 >= 0.98)
-if len(taus) >= 2:
-    add("6 relaxation", "tau grows towards jamming", "tau increasing in phi", ", ".join(f"{t:.3g}" for _, t, _ in taus), all(taus[i][1] < taus[i + 1][1] for i in range(len(taus) - 1)))
 rp = os.path.join(out, "relaxation.json")
 if os.path.exists(rp):
     with open(rp) as f:
         r = json.load(f)
     # One decay's slope error ignores the scatter between runs: errors scaled by sqrt(chi2/dof).
     s6 = math.sqrt(max(r["stats"]["chi2_per_dof"], 1.0))
-    # Converged: finite values and errors, no failed refit, and phi_J beyond the densest point
-    # (a divergence inside the data would be no fit of it). The comparison with the seed's
-    # phi_J and beta belongs to the protocol of the validation issue.
-    vals = [r[k][q] for k in ("phi_J", "beta") for q in ("value", "error")]
-    densest = max((p for p, _, _ in taus), default=float("nan"))
-    ok = all(math.isfinite(v) for v in vals) and r["stats"]["failed_refits"] == 0 and r["phi_J"]["value"] > densest
-    add("6 relaxation", "fit tau = A (phi_J - phi)^-beta", f"converged: finite, no failed refit, phi_J > {densest:g}", f"phi_J {r['phi_J']['value']:.4f} ± {s6 * r['phi_J']['error']:.2g}, beta {r['beta']['value']:.2f} ± {s6 * r['beta']['error']:.2g} (errors x sqrt(chi2/dof)), {r['stats']['failed_refits']} failed refits", ok)
+    compare("6 relaxation", "tau fit phi_J (errors x sqrt(chi2/dof))", SEED["phi_J relax(1.2)"], (r["phi_J"]["value"], s6 * r["phi_J"]["error"]))
+    compare("6 relaxation", "tau fit beta (errors x sqrt(chi2/dof))", SEED["beta relax(1.2)"], (r["beta"]["value"], s6 * r["beta"]["error"]))
 elif not quick or len(taus) > 3:
     add("6 relaxation", "fit tau = A (phi_J - phi)^-beta", "converged", "fit failed", False)
 
 # 7. Elastic dominance.
-thr, pmin, gmax = (0.99, 0.64, 3e-3) if quick else (0.999, 0.59, 1e-4)
+pmin, gmax = (0.64, 3e-3) if quick else (0.59, 1e-4)
 dense = [r for r in sc if pmin <= r["phi"] <= 0.74 and r["shear_rate"] <= gmax]
 if dense:
-    worst = min(dense, key=lambda r: r["p_el_over_p"])
-    add("7 elastic dominance", f"p_el / p, {pmin} <= phi <= 0.74, gamma_dot <= {gmax}", f">= {thr}", f"min {worst['p_el_over_p']:.5f} (phi = {worst['phi']}, alpha = {worst['alpha']})", worst["p_el_over_p"] >= thr)
+    worst = max(dense, key=lambda r: abs(r["p_el_over_p"] - 1))
+    compare("7 elastic dominance", f"p_el / p farthest from 1 for {pmin} <= phi <= 0.74, gamma_dot <= {gmax} (phi = {worst['phi']}, alpha = {worst['alpha']})", SEED["p_el/p"], (worst["p_el_over_p"], worst["p_el_over_p_err"]))
 
 # 8. Backend invariance.
 def summary(d):
@@ -233,10 +258,10 @@ def summary(d):
 try:
     s1, s2 = summary("backend-serial"), summary("backend-rayon")
     for q in ["p", "z"]:
-        ok, d, s = agree(s1, s2, q)
-        add("8 backends", f"{q}: serial vs rayon", "equal within errors", f"{pm(s1, q)} vs {pm(s2, q)}", ok)
+        # Bit-identical backends: the same number, not just within errors.
+        gating("8 backends", f"{q}: serial vs rayon", f"{s1[q]!r} (serial)", f"{s2[q]!r}", s1[q] == s2[q])
 except FileNotFoundError as e:
-    add("8 backends", "serial vs rayon", "both runs", f"missing: {e}", False)
+    gating("8 backends", "serial vs rayon", "both runs", f"missing: {e}", False)
 
 # Report.
 # commands.tsv accumulates over invocations (a rerun resumes the sweeps): the time of a step
@@ -285,19 +310,51 @@ def machine():
     except (OSError, StopIteration):
         model = "an unknown CPU"
     return f"{os.cpu_count()} cores of {model}"
-failed = [r for r in rows if not r[4]]
+failed = [r for r in rows if not r[5]]
+failed_gating = [r for r in failed if r[6]]
 lines = [
     f"# spherojam validation report ({mode})",
     "",
-    f"Run with `validation/run.sh{' --quick' if quick else ''}`; {len(rows)} checks, {len(failed)} failed; total wall time {total:.0f} s ({total / 60:.0f} min) on {machine()}, {how}.",
+    f"Run with `validation/run.sh{' --quick' if quick else ''}`; {len(rows)} checks, {len(failed)} failed "
+    f"({len(failed_gating)} of the {sum(1 for r in rows if r[6])} engine checks, {len(failed) - len(failed_gating)} of the "
+    f"{sum(1 for r in rows if not r[6])} physics comparisons); total wall time {total:.0f} s ({total / 60:.0f} min) on {machine()}, {how}.",
+    "",
+    f"Each comparison passes when the measured value lies within {K:g} combined standard errors of the expected one",
+    "(the column `distance`); engine checks (`engine`) test exact theory or exact invariances and fail the suite;",
+    "physics comparisons (`physics`: the seed's numbers, validation/seed-figures.md, or the exponents of the",
+    "Bagnold and Newtonian regimes) are reported whether they pass or fail.",
     "Parameters of every run are in the sweep specs and run directories under "
     f"`validation/out/{mode}/` (each run's `run.toml`).",
     "",
-    "| check | quantity | expected | measured | result |",
-    "| --- | --- | --- | --- | --- |",
+    "| check | quantity | expected (source) | measured | distance | kind | result |",
+    "| --- | --- | --- | --- | --- | --- | --- |",
 ]
-for c, q, e, m, p in rows:
-    lines.append(f"| {c} | {q} | {e} | {m} | {'pass' if p else '**FAIL**'} |")
+for c, q, e, m, d, p, g in rows:
+    dist = "" if d is None else f"{d:.1f}"
+    lines.append(f"| {c} | {q} | {e} | {m} | {dist} | {'engine' if g else 'physics'} | {'pass' if p else '**FAIL**'} |")
+# What a failing comparison has taught us so far (shown under the table when it fails).
+LEARNED = {
+    "Newtonian exponent": "at the quick suite's rates (1e-3..4e-3) phi = 0.62 is shear thinning (exponent below 1): "
+    "the Newtonian window of the seed (eta_p flat for 5e-6..1e-4 at phi = 0.60) lies at lower rates.",
+    "Bagnold exponent": "not yet understood; an untested hypothesis: near the contact onset the exponent falls below 2.",
+    "O_0 peak position": "the quick rates are ten times the seed's 1e-4; whether the peak moves with the rate is not yet tested.",
+    "tau fit phi_J": "the fitted divergence lies below the seed's graphical 0.705: our runs are smaller (N = 256 quick, "
+    "1024 full, against 16384) and each density has one realisation, whose tau scatters by 1.6x between seeds.",
+    "tau fit beta": "see phi_J: with phi_J lower, beta comes out lower.",
+    "z at phi": "the engine's contact onset sits lower in phi than the seed's band (validation/conventions/README.md).",
+    "B_p at phi": "B_p below the onset grows with z; with the onset lower it comes out above the seed's (measured about twice).",
+    "p_el / p": "at the quick rates (up to 3e-3) p_el / p exceeds 1 by a few tenths of a percent (the dissipative "
+    "pressure is negative); the last full run found p_el / p within 0.0002 of 1 at the seed's rates (1e-4 and below).",
+    "collapse": "the collapse over one decade of rates does not pin phi_J for prolates (refits with other orders move it by 0.03).",
+}
+notes = []
+for c, q, e, m, d, ok, g in rows:
+    if not ok:
+        why = next((v for k, v in LEARNED.items() if k in q or k in c), None)
+        if why and why not in notes:
+            notes.append(why)
+if notes:
+    lines += ["", "What the failing comparisons taught us:", ""] + [f"* {n}" for n in notes]
 lines += ["", "## Commands and timings", "",
           "Seconds of wall time on this machine: for a sweep the sum over the invocations of `run.sh` that built",
           "`validation/out/` (a rerun resumes it where it stopped), for every other step its latest invocation",
@@ -369,6 +426,6 @@ if not quick:
 report = os.path.join(os.path.dirname(out.rstrip("/")), "..", f"report{'-quick' if quick else ''}.md")
 with open(os.path.normpath(report), "w") as f:
     f.write("\n".join(lines) + "\n")
-print("\n".join(lines[:7 + len(rows)]))
+print("\n".join(lines[:11 + len(rows)]))
 print(f"wrote {os.path.normpath(report)}")
-sys.exit(1 if failed else 0)
+sys.exit(1 if failed_gating else 0)

@@ -32,7 +32,7 @@ pub const QUANTITIES: [&str; 15] = [
     "S2",
     "eta_p",
     "B_p",
-    "mu",
+    "friction",
     "p_el_over_p",
     "p2_contacts",
     "rotation_rate",
@@ -122,7 +122,9 @@ pub fn row(dir: &Path) -> Result<Option<String>, CliError> {
     );
     let ss = &s["steady_state"];
     for q in QUANTITIES.iter() {
-        let _ = write!(r, ",{},{}", num(&ss[q]["mean"]), num(&ss[q]["error"]));
+        // Summaries written before the friction coefficient was renamed call it `mu`.
+        let e = if *q == "friction" && ss.get(q).is_none() { &ss["mu"] } else { &ss[*q] };
+        let _ = write!(r, ",{},{}", num(&e["mean"]), num(&e["error"]));
     }
     let rel = &s["relaxation"];
     let _ = write!(

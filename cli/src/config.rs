@@ -37,8 +37,13 @@ impl Protocol {
 pub struct RunConfig {
     /// Number of particles.
     pub n: usize,
-    /// Packing fraction `sum V_i / V`.
+    /// Packing fraction `sum V_i / V` (under `phi_convention = "seed"`, the seed's value).
     pub phi: f64,
+    /// How `phi` is read: `volume` (the true `sum V_i / V`) or `seed` (the seed report's
+    /// packing fraction, which for oblates is the true one divided by alpha:
+    /// validation/conventions/README.md; prolates and spheres unchanged).
+    #[serde(skip_serializing_if = "is_volume")]
+    pub phi_convention: String,
     /// Aspect ratio `a/b` of both species.
     pub alpha: f64,
     /// Size ratio big/small.
@@ -115,11 +120,16 @@ pub struct RunConfig {
     pub fit_p_max: f64,
 }
 
+fn is_volume(s: &String) -> bool {
+    s == "volume"
+}
+
 impl Default for RunConfig {
     fn default() -> Self {
         RunConfig {
             n: 1024,
             phi: 0.65,
+            phi_convention: "volume".into(),
             alpha: 1.3,
             size_ratio: 1.4,
             big_fraction: 0.5,
@@ -168,7 +178,7 @@ pub struct RunArgs {
     /// DIR/run.toml (only --quiet may be given besides, and --strain X, with --transient, to
     /// extend a shear run to the larger strain X, as if it had been run there directly).
     #[arg(long, value_name = "DIR", conflicts_with_all = [
-        "config", "force", "n", "phi", "alpha", "size_ratio", "big_fraction", "ke", "kd",
+        "config", "force", "n", "phi", "phi_convention", "alpha", "size_ratio", "big_fraction", "ke", "kd",
         "dissipation", "dynamics", "shear_rate", "steps", "dt",
         "sample_every", "snapshot_every", "gsd", "per_particle", "checkpoint_every", "seed", "init", "init_phi", "backend", "threads", "out",
         "relax_p_stop", "relax_time_max", "fit_p_min", "fit_p_max",
@@ -186,6 +196,10 @@ pub struct RunArgs {
     /// Packing fraction phi = sum V_i / V, in (0, 1) [0.65].
     #[arg(long)]
     pub phi: Option<f64>,
+    /// How phi is read: volume (the true sum V_i / V) or seed (the seed report's, for oblates
+    /// the true one over alpha) [volume].
+    #[arg(long = "phi-convention")]
+    pub phi_convention: Option<String>,
     /// Aspect ratio a/b, in [0.1, 10] [1.3].
     #[arg(long)]
     pub alpha: Option<f64>,
@@ -305,6 +319,7 @@ impl RunArgs {
         set!(
             n,
             phi,
+            phi_convention,
             alpha,
             size_ratio,
             big_fraction,
@@ -584,7 +599,23 @@ impl RunConfig {
                 )));
             }
         }
-        let mut mixture = Mixture::new(c.n, c.phi, c.alpha);
+        // The true packing fraction the box is built for.
+        let phi_true = match c.phi_convention.as_str() {
+            "volume" => c.phi,
+            "seed" if c.small_axes.is_some() || c.init.is_some() => {
+                return Err(CliError::Input(
+                    "phi_convention = seed reads phi for shapes given by alpha: drop small_axes/big_axes and init, or use phi_convention = volume".into(),
+                ));
+            }
+            "seed" if c.alpha < 1.0 => c.alpha * c.phi,
+            "seed" => c.phi,
+            other => {
+                return Err(CliError::Input(format!(
+                    "phi_convention must be volume or seed, got {other} (flag --phi-convention, TOML key phi_convention)"
+                )));
+            }
+        };
+        let mut mixture = Mixture::new(c.n, phi_true, c.alpha);
         mixture.size_ratio = c.size_ratio;
         mixture.big_fraction = c.big_fraction;
         if let Some(d) = c.density {
@@ -666,6 +697,7 @@ pub fn default_toml() -> String {
 # --- system ---
 n = {n}                 # number of particles, >= 2 (50:50 small/big by default)
 phi = {phi}             # packing fraction sum V_i / V, in (0, 1)
+# phi_convention = "seed" # read phi as the seed report does (oblates: true phi / alpha) ["volume"]
 alpha = {alpha}              # aspect ratio a/b of both species, in [0.1, 10] (>1 prolate, <1 oblate)
 size_ratio = {sr}         # nominal radius big/small, in [1, 10]; small R = 0.5
 big_fraction = {bf}       # fraction of big particles, in [0, 1]

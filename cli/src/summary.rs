@@ -135,7 +135,8 @@ pub fn summarize(table: &Table, protocol: &str, transient: f64, fit: Option<(f64
         let bag: Vec<f64> = p.iter().map(|x| x / (gamma * gamma)).collect();
         q.insert("eta_p".into(), est_json(&block_average(&eta)));
         q.insert("B_p".into(), est_json(&block_average(&bag)));
-        q.insert("mu".into(), est_json(&ratio(&sigma, &p)));
+        // The macroscopic friction coefficient sigma/p (not the Perram-Wertheim mu of a pair).
+        q.insert("friction".into(), est_json(&ratio(&sigma, &p)));
         q.insert("p_el_over_p".into(), est_json(&ratio(&table.column("p_el", &steady), &p)));
         // S2 from the time-averaged order tensor (docs/physics.md), error from its projection.
         let comp = |n: &str| table.column(n, &steady);

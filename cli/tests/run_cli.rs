@@ -615,6 +615,41 @@ fn init_starts_from_a_state_and_refuses_files_that_do_not_fit() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("is not a finished run"));
 }
 
+/// `phi_convention = "seed"`: an oblate's phi is the seed's, the true packing fraction alpha
+/// times it (the box of phi 0.72 at alpha 0.8 is that of a true 0.576); prolates unchanged;
+/// a convention that does not exist is refused.
+#[test]
+fn the_seed_phi_convention_scales_oblate_packing_fractions() {
+    let root = scratch("phiconv");
+    let lattice = |name: &str, args: &[&str]| {
+        let out = root.join(name);
+        let st = bin()
+            .args(["shear", "--n", "64", "--steps", "0", "--quiet"])
+            .args(args)
+            .arg("--out")
+            .arg(&out)
+            .status()
+            .unwrap();
+        assert!(st.success(), "{args:?}");
+        xyz::parse(&String::from_utf8(read(&out.join("snapshots.xyz"))).unwrap()).unwrap()[0]
+            .lattice
+    };
+    let seed = lattice("seed", &["--alpha", "0.8", "--phi", "0.72", "--phi-convention", "seed"]);
+    let true_phi = lattice("true", &["--alpha", "0.8", "--phi", "0.576"]);
+    assert!((seed[0] / true_phi[0] - 1.0).abs() < 1e-12, "{seed:?} vs {true_phi:?}");
+    let p1 = lattice("p1", &["--alpha", "1.3", "--phi", "0.6", "--phi-convention", "seed"]);
+    let p2 = lattice("p2", &["--alpha", "1.3", "--phi", "0.6"]);
+    assert_eq!(p1, p2);
+    let o = bin()
+        .args(["shear", "--phi-convention", "long"])
+        .arg("--out")
+        .arg(root.join("bad"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("phi_convention must be volume or seed"));
+}
+
 #[test]
 fn run_toml_reruns_identically_and_xyz_parses_back() {
     let root = scratch("roundtrip");
@@ -678,7 +713,7 @@ fn run_toml_reruns_identically_and_xyz_parses_back() {
         "S2",
         "eta_p",
         "B_p",
-        "mu",
+        "friction",
         "p_el_over_p",
     ] {
         let e = &sum["steady_state"][k];

@@ -1,0 +1,81 @@
+#!/usr/bin/env python3
+"""Compares the convention experiments' contact numbers with the seed's z(phi) curves.
+
+usage: compare.py DIR  (DIR holds prolate.csv, oblate-0.9.csv, oblate-0.8.csv from
+`spherojam collect`); prints Markdown tables. Each z is the mean over seeds, its error the
+larger of the standard error over seeds and the mean block error; the seed's values are those of
+validation/seed-figures.md section 3 (gamma_dot = 5e-5), with half their band (or the reading
+error, 0.05) as error. Distances are in combined errors.
+"""
+import csv
+import math
+import os
+import sys
+
+SEED = {
+    "band": {0.52: (0.10, 0.15), 0.56: (0.6, 0.75), 0.58: (2.7, 2.9), 0.59: (3.5, 4.1), 0.60: (4.35, 4.7)},
+    0.9: {0.62: 0.56, 0.63: 1.0, 0.64: 2.15, 0.65: 3.2},
+    0.8: {0.685: 0.3, 0.705: 0.8, 0.72: 2.1, 0.73: 3.3, 0.74: 4.0},
+}
+READING = 0.05
+
+
+def rows(path):
+    with open(path) as f:
+        return [{k: (float(v) if k not in ("dir", "protocol", "dissipation", "dynamics") else v) for k, v in r.items()} for r in csv.DictReader(f)]
+
+
+def z_over_seeds(rs):
+    v = [r["z"] for r in rs]
+    m = sum(v) / len(v)
+    sd = math.sqrt(sum((x - m) ** 2 for x in v) / (len(v) - 1)) / math.sqrt(len(v)) if len(v) > 1 else 0.0
+    blk = sum(r["z_err"] for r in rs) / len(rs)
+    return m, max(sd, blk), len(v)
+
+
+def groups(rs):
+    g = {}
+    for r in rs:
+        g.setdefault((r["alpha"], round(r["phi"], 4)), []).append(r)
+    return g
+
+
+def main():
+    d = sys.argv[1]
+    out = []
+    p = os.path.join(d, "prolate.csv")
+    if os.path.exists(p):
+        out += ["### Spheres and prolates against the seed's band (1.0 <= alpha <= 1.3)", "",
+                "| alpha | phi | z (this engine) | seed band | distance |", "| --- | --- | --- | --- | --- |"]
+        for (a, phi), rs in sorted(groups(rows(p)).items()):
+            m, e, n = z_over_seeds(rs)
+            lo, hi = SEED["band"][phi]
+            ref, ref_e = (lo + hi) / 2, (hi - lo) / 2
+            dist = abs(m - ref) / math.hypot(e, ref_e)
+            out.append(f"| {a:g} | {phi:g} | {m:.3f} ± {e:.3f} ({n} seeds) | {lo}-{hi} | {dist:.1f} |")
+        out.append("")
+    for a in (0.9, 0.8):
+        p = os.path.join(d, f"oblate-{a}.csv")
+        if not os.path.exists(p):
+            continue
+        seed = SEED[a]
+        out += [f"### alpha = {a}: z at phi, against the seed's z at phi (same phi) and at phi / alpha (hypothesis)", "",
+                "| phi | z (this engine) | seed z(phi) | distance | seed z(phi / alpha) | distance |",
+                "| --- | --- | --- | --- | --- | --- |"]
+        for (_, phi), rs in sorted(groups(rows(p)).items()):
+            m, e, n = z_over_seeds(rs)
+
+            def cell(x):
+                ref = next((v for k, v in seed.items() if abs(k - x) < 1e-3), None)
+                if ref is None:
+                    return "", ""
+                return f"{ref}", f"{abs(m - ref) / math.hypot(e, READING):.1f}"
+            s1, d1 = cell(phi)
+            s2, d2 = cell(phi / a)
+            out.append(f"| {phi:g} | {m:.3f} ± {e:.3f} ({n} seeds) | {s1} | {d1} | {s2} | {d2} |")
+        out.append("")
+    print("\n".join(out))
+
+
+if __name__ == "__main__":
+    main()
