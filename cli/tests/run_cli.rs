@@ -46,6 +46,39 @@ fn read(p: &Path) -> Vec<u8> {
     std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
 
+/// The frames of a run's `snapshots.xyz`.
+fn frames(dir: &Path) -> Vec<xyz::Frame> {
+    xyz::parse(&String::from_utf8(read(&dir.join("snapshots.xyz"))).unwrap()).unwrap()
+}
+
+/// The last frame of a run's `snapshots.xyz` (its final state).
+fn last_frame(dir: &Path) -> xyz::Frame {
+    frames(dir).pop().unwrap()
+}
+
+/// Starts a run of zero steps (its final frame is its start) from `init` in `out`.
+fn start_from(init: &Path, out: &Path, extra: &[&str]) {
+    let st = bin()
+        .args(["shear", "--steps", "0", "--shear-rate", "1e-2", "--quiet"])
+        .args(extra)
+        .arg("--init")
+        .arg(init)
+        .arg("--out")
+        .arg(out)
+        .status()
+        .unwrap();
+    assert!(st.success(), "a start from {}", init.display());
+}
+
+/// Runs `cmd`, which must be refused: exit code 2 and one line naming `needle`.
+fn refused(cmd: &mut Command, needle: &str) {
+    let o = cmd.output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{needle}: {err}");
+    assert!(err.contains(needle), "{err:?} lacks {needle:?}");
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+}
+
 /// `run.toml` without the lines that say when, and with which backend (`auto` times them),
 /// the run started: both legitimately differ between two executions of the same run.
 fn without_start_time(p: &Path) -> String {
@@ -194,8 +227,8 @@ fn snapshots_read_right_in_ase_ovito_and_gsd() {
     );
     let ck = checkpoint::load(&a).unwrap();
     let st = &ck.snap.state;
-    let frames = xyz::parse(&String::from_utf8(read(&a.join("snapshots.xyz"))).unwrap()).unwrap();
-    let last = frames.last().unwrap();
+    let all = frames(&a);
+    let last = all.last().unwrap();
     let l = &last.lattice;
     // The run's nematic order of the final state: column s2 of the last row.
     let ts = String::from_utf8(read(&a.join("timeseries.csv"))).unwrap();
@@ -225,7 +258,7 @@ fn snapshots_read_right_in_ase_ovito_and_gsd() {
             .status()
             .unwrap();
         assert!(st.success(), "a GSD file written by the gsd package does not start a run");
-        let fh = xyz::parse(&String::from_utf8(read(&h.join("snapshots.xyz"))).unwrap()).unwrap();
+        let fh = frames(&h);
         let fh = fh.last().unwrap();
         for i in 0..fh.state.len() {
             assert!((fh.state.pos[i] - last.state.pos[i]).norm() < 1e-5, "position {i}");
@@ -369,13 +402,10 @@ fn extended_run_equals_the_direct_run_byte_for_byte() {
             .unwrap()
             .success()
     );
-    let o = bin()
-        .args(["relax", "--quiet", "--strain", "0.5", "--resume"])
-        .arg(&relax)
-        .output()
-        .unwrap();
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("only shear runs are extended"));
+    refused(
+        bin().args(["relax", "--quiet", "--strain", "0.5", "--resume"]).arg(&relax),
+        "only shear runs are extended",
+    );
 }
 
 #[test]
@@ -385,17 +415,8 @@ fn init_starts_from_a_state_and_refuses_files_that_do_not_fit() {
     assert!(bin().arg("shear").args(SMALL).arg("--out").arg(&a).status().unwrap().success());
     // Zero steps from A: the final frame is the start, which must be A's final state.
     let b = root.join("b");
-    let st = bin()
-        .args(["shear", "--steps", "0", "--shear-rate", "1e-2", "--quiet", "--init"])
-        .arg(&a)
-        .arg("--out")
-        .arg(&b)
-        .status()
-        .unwrap();
-    assert!(st.success());
-    let fa = xyz::parse(&String::from_utf8(read(&a.join("snapshots.xyz"))).unwrap()).unwrap();
-    let fb = xyz::parse(&String::from_utf8(read(&b.join("snapshots.xyz"))).unwrap()).unwrap();
-    let (fa, fb) = (fa.last().unwrap(), fb.last().unwrap());
+    start_from(&a, &b, &[]);
+    let (fa, fb) = (&last_frame(&a), &last_frame(&b));
     assert_eq!(fa.state, fb.state, "the start is not A's final state");
     assert_eq!(fa.lattice, fb.lattice, "the box or its offset differs");
     let toml = String::from_utf8(read(&b.join("run.toml"))).unwrap();
@@ -433,16 +454,8 @@ fn init_starts_from_a_state_and_refuses_files_that_do_not_fit() {
     let foreign = root.join("foreign.xyz");
     std::fs::write(&foreign, &text).unwrap();
     let c = root.join("c");
-    let st = bin()
-        .args(["shear", "--steps", "0", "--shear-rate", "1e-2", "--quiet", "--init"])
-        .arg(&foreign)
-        .arg("--out")
-        .arg(&c)
-        .status()
-        .unwrap();
-    assert!(st.success());
-    let fc = xyz::parse(&String::from_utf8(read(&c.join("snapshots.xyz"))).unwrap()).unwrap();
-    let fc = fc.last().unwrap();
+    start_from(&foreign, &c, &[]);
+    let fc = &last_frame(&c);
     assert_eq!(fc.state.pos, frame.state.pos);
     for (v, p) in fc.state.vel.iter().zip(&fc.state.pos) {
         assert_eq!((v.x, v.y, v.z), (1e-2 * p.y, 0.0, 0.0), "not on the affine flow");
@@ -461,17 +474,8 @@ fn init_starts_from_a_state_and_refuses_files_that_do_not_fit() {
             .success()
     );
     let d = root.join("d");
-    let st = bin()
-        .args(["shear", "--steps", "0", "--shear-rate", "1e-2", "--quiet", "--init"])
-        .arg(g.join("trajectory.gsd"))
-        .arg("--out")
-        .arg(&d)
-        .status()
-        .unwrap();
-    assert!(st.success());
-    let fg = xyz::parse(&String::from_utf8(read(&g.join("snapshots.xyz"))).unwrap()).unwrap();
-    let fd = xyz::parse(&String::from_utf8(read(&d.join("snapshots.xyz"))).unwrap()).unwrap();
-    let (fg, fd) = (fg.last().unwrap(), fd.last().unwrap());
+    start_from(&g.join("trajectory.gsd"), &d, &[]);
+    let (fg, fd) = (&last_frame(&g), &last_frame(&d));
     assert_eq!(fg.state.species, fd.state.species);
     for i in 0..fg.state.len() {
         assert!((fg.state.pos[i] - fd.state.pos[i]).norm() < 1e-5, "position {i}");
@@ -509,31 +513,13 @@ fn init_starts_from_a_state_and_refuses_files_that_do_not_fit() {
         let f = root.join(format!("bad{k}.xyz"));
         std::fs::write(&f, content).unwrap();
         let out = root.join(format!("bad{k}.out"));
-        let o = bin()
-            .args(["shear", "--quiet", "--init"])
-            .arg(&f)
-            .arg("--out")
-            .arg(&out)
-            .output()
-            .unwrap();
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "{needle}: {err}");
-        assert!(err.contains(needle), "{err:?} lacks {needle:?}");
-        assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+        refused(bin().args(["shear", "--quiet", "--init"]).arg(&f).arg("--out").arg(&out), needle);
         assert!(!out.exists(), "{needle}: wrote {}", out.display());
     }
     // A checkpoint: the state bit for bit, with its run's box and strain.
     let k = root.join("k");
-    let st = bin()
-        .args(["shear", "--steps", "0", "--shear-rate", "1e-2", "--quiet", "--init"])
-        .arg(a.join("checkpoint.bin"))
-        .arg("--out")
-        .arg(&k)
-        .status()
-        .unwrap();
-    assert!(st.success());
-    let fk = xyz::parse(&String::from_utf8(read(&k.join("snapshots.xyz"))).unwrap()).unwrap();
-    let fk = fk.last().unwrap();
+    start_from(&a.join("checkpoint.bin"), &k, &[]);
+    let fk = &last_frame(&k);
     assert_eq!(fk.state, fa.state, "the checkpoint's state");
     assert_eq!(fk.lattice, fa.lattice, "the checkpoint's box and offset");
     assert_eq!(keys_strain(fk), keys_strain(fa));
@@ -560,17 +546,13 @@ fn init_starts_from_a_state_and_refuses_files_that_do_not_fit() {
     let toml = String::from_utf8(read(&e.join("run.toml"))).unwrap();
     let phi: f64 = toml.lines().find_map(|l| l.strip_prefix("phi = ")).unwrap().parse().unwrap();
     assert!((phi - 0.62).abs() < 1e-12, "phi {phi}");
-    let fe = xyz::parse(&String::from_utf8(read(&e.join("snapshots.xyz"))).unwrap()).unwrap();
     let scale = (0.6f64 / 0.62).cbrt();
-    assert!((fe.last().unwrap().lattice[0] / fa.lattice[0] - scale).abs() < 1e-12);
+    assert!((last_frame(&e).lattice[0] / fa.lattice[0] - scale).abs() < 1e-12);
     for (args, needle) in [
         (vec!["--init-phi", "1.2", "--init", a.to_str().unwrap()], "init_phi must be in (0, 1)"),
         (vec!["--init-phi", "0.6"], "init_phi needs init"),
     ] {
-        let o = bin().arg("shear").args(&args).arg("--out").arg(root.join("x")).output().unwrap();
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "{err}");
-        assert!(err.contains(needle), "{err:?} lacks {needle:?}");
+        refused(bin().arg("shear").args(&args).arg("--out").arg(root.join("x")), needle);
     }
     // A truncated GSD file, and a binary file that is neither format.
     let gsd = read(&g.join("trajectory.gsd"));
@@ -581,38 +563,29 @@ fn init_starts_from_a_state_and_refuses_files_that_do_not_fit() {
     {
         let f = root.join(format!("bin{k}"));
         std::fs::write(&f, bytes).unwrap();
-        let o = bin()
-            .args(["shear", "--quiet", "--init"])
-            .arg(&f)
-            .arg("--out")
-            .arg(root.join("bin"))
-            .output()
-            .unwrap();
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "{err}");
-        assert!(err.contains(needle), "{err:?} lacks {needle:?}");
-        assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+        refused(
+            bin().args(["shear", "--quiet", "--init"]).arg(&f).arg("--out").arg(root.join("bin")),
+            needle,
+        );
     }
     // A shape that is not the run's, and a run directory that has not finished.
-    let o = bin()
-        .args(["shear", "--quiet", "--alpha", "1.5", "--init"])
-        .arg(&a)
-        .arg("--out")
-        .arg(root.join("shape"))
-        .output()
-        .unwrap();
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("has semi-axes"));
+    refused(
+        bin()
+            .args(["shear", "--quiet", "--alpha", "1.5", "--init"])
+            .arg(&a)
+            .arg("--out")
+            .arg(root.join("shape")),
+        "has semi-axes",
+    );
     std::fs::create_dir_all(root.join("empty")).unwrap();
-    let o = bin()
-        .args(["shear", "--quiet", "--init"])
-        .arg(root.join("empty"))
-        .arg("--out")
-        .arg(root.join("e"))
-        .output()
-        .unwrap();
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("is not a finished run"));
+    refused(
+        bin()
+            .args(["shear", "--quiet", "--init"])
+            .arg(root.join("empty"))
+            .arg("--out")
+            .arg(root.join("e")),
+        "is not a finished run",
+    );
 }
 
 /// `phi_convention = "seed"`: an oblate's phi is the seed's, the true packing fraction alpha
@@ -631,8 +604,7 @@ fn the_seed_phi_convention_scales_oblate_packing_fractions() {
             .status()
             .unwrap();
         assert!(st.success(), "{args:?}");
-        xyz::parse(&String::from_utf8(read(&out.join("snapshots.xyz"))).unwrap()).unwrap()[0]
-            .lattice
+        frames(&out)[0].lattice
     };
     let seed = lattice("seed", &["--alpha", "0.8", "--phi", "0.72", "--phi-convention", "seed"]);
     let true_phi = lattice("true", &["--alpha", "0.8", "--phi", "0.576"]);
@@ -640,14 +612,10 @@ fn the_seed_phi_convention_scales_oblate_packing_fractions() {
     let p1 = lattice("p1", &["--alpha", "1.3", "--phi", "0.6", "--phi-convention", "seed"]);
     let p2 = lattice("p2", &["--alpha", "1.3", "--phi", "0.6"]);
     assert_eq!(p1, p2);
-    let o = bin()
-        .args(["shear", "--phi-convention", "long"])
-        .arg("--out")
-        .arg(root.join("bad"))
-        .output()
-        .unwrap();
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("phi_convention must be volume or seed"));
+    refused(
+        bin().args(["shear", "--phi-convention", "long"]).arg("--out").arg(root.join("bad")),
+        "phi_convention must be volume or seed",
+    );
 }
 
 #[test]
@@ -684,9 +652,9 @@ fn run_toml_reruns_identically_and_xyz_parses_back() {
     assert_eq!(ts.lines().count(), 52);
     assert!(ts.starts_with("time [t0],strain [1],shear_rate [1/t0],p [k_e/d^3],sigma [k_e/d^3]"));
     // The last frame is the final state, bit for bit.
-    let frames = xyz::parse(&String::from_utf8(read(&a.join("snapshots.xyz"))).unwrap()).unwrap();
-    assert_eq!(frames.len(), 6, "frames at steps 0, 100, ..., 500");
-    let last = frames.last().unwrap();
+    let all = frames(&a);
+    assert_eq!(all.len(), 6, "frames at steps 0, 100, ..., 500");
+    let last = all.last().unwrap();
     let ck = checkpoint::load(&a).unwrap();
     assert!(ck.finished);
     let st = &ck.snap.state;

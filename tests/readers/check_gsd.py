@@ -10,13 +10,11 @@ spherojam's log chunks are double. Positions must lie in HOOMD's tilted, centred
 an image of the run's (shifted by a multiple of L_x along x). Readers that are not installed
 are skipped, unless SPHEROJAM_REQUIRE_READERS=1 (CI), where that fails.
 """
-import json
-import os
 import sys
 
 import numpy as np
 
-from check_xyz import close
+from check_xyz import close, run_checks
 
 
 def positions_are_images(what, got, ex):
@@ -111,26 +109,5 @@ def check_ovito(path, ex):
     return f"ovito {'.'.join(map(str, ovito.version))}"
 
 
-def main():
-    path, expected = sys.argv[1], sys.argv[2]
-    with open(expected) as f:
-        ex = json.load(f)
-    require = os.environ.get("SPHEROJAM_REQUIRE_READERS") == "1"
-    checked, skipped = [], []
-    for name, check in [("gsd", check_gsd), ("freud", check_freud), ("ovito", check_ovito)]:
-        try:
-            __import__(name)
-        except ImportError:
-            if require:
-                print(f"error: {name} is not installed and SPHEROJAM_REQUIRE_READERS=1")
-                return 1
-            skipped.append(name)
-            continue
-        checked.append(check(path, ex))
-    print("checked:", ", ".join(checked) or "none", "| skipped (not installed):",
-          ", ".join(skipped) or "none")
-    return 0
-
-
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_checks([("gsd", check_gsd), ("freud", check_freud), ("ovito", check_ovito)]))

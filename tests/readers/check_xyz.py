@@ -66,13 +66,15 @@ def check_ovito(path, ex):
     return f"ovito {'.'.join(map(str, ovito.version))}"
 
 
-def main():
+def run_checks(checks):
+    """Runs `checks` ((module, function) pairs) on argv's file and expected values; a reader
+    that is not installed is skipped, unless SPHEROJAM_REQUIRE_READERS=1. Exit status."""
     path, expected = sys.argv[1], sys.argv[2]
     with open(expected) as f:
         ex = json.load(f)
     require = os.environ.get("SPHEROJAM_REQUIRE_READERS") == "1"
     checked, skipped = [], []
-    for name, check in [("ase", check_ase), ("ovito", check_ovito)]:
+    for name, check in checks:
         try:
             __import__(name)
         except ImportError:
@@ -88,4 +90,4 @@ def main():
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_checks([("ase", check_ase), ("ovito", check_ovito)]))
