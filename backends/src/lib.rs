@@ -13,7 +13,7 @@ pub mod simd_backend;
 use core::str::FromStr;
 use spherojam_core::force::{ForceBackend, SerialBackend};
 
-pub use rayon_backend::RayonBackend;
+pub use rayon_backend::{RayonBackend, RayonExecutor};
 pub use simd_backend::{RayonSimdBackend, SimdBackend, simd_description};
 
 /// The backends compiled into this build.

@@ -7,9 +7,10 @@
 //! Below [`PARALLEL_MIN_PAIRS`] pairs everything runs inline on the calling thread.
 
 use rayon::prelude::*;
+use spherojam_core::executor::{Entry, Executor, Task};
 use spherojam_core::force::{
-    EllipsoidFrames, Entry, ForceBackend, ForceOutput, ForceTotals, Frames, PairForce,
-    SerialBackend, SpheroidFrames, System, TOTALS_BLOCK, Task, Totals, pair_force,
+    EllipsoidFrames, ForceBackend, ForceOutput, ForceTotals, Frames, PairForce, SerialBackend,
+    SpheroidFrames, System, TOTALS_BLOCK, Totals, pair_force,
 };
 use spherojam_core::lees_edwards::LeesEdwards;
 use spherojam_core::math::Vec3;
@@ -90,31 +91,20 @@ impl Entry for Pool {
     }
 }
 
-/// The rayon backend.
+/// The [`Executor`] of a rayon pool: per-particle loops over at least
+/// [`PARALLEL_MIN_PARTICLES`] particles split into four chunks per thread, and their steps run
+/// on the pool; smaller systems, and a one-thread pool, on the calling thread.
 #[derive(Debug)]
-pub struct RayonBackend {
+pub struct RayonExecutor {
     pool: Arc<Pool>,
-    /// The small-system path (and the reference this backend reproduces).
-    serial: SerialBackend,
-    spheroids: SpheroidFrames,
-    ellipsoids: EllipsoidFrames,
-    results: Vec<Option<Gather>>,
-    incidence: Incidence,
 }
 
-impl RayonBackend {
-    /// A backend on its own pool of `threads` threads (0: one per core).
+impl RayonExecutor {
+    /// An executor on a pool of `threads` threads (0: one per core).
     pub fn new(threads: usize) -> Self {
         let pool =
             rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("thread pool");
-        RayonBackend {
-            pool: Arc::new(Pool(pool)),
-            serial: SerialBackend::new(),
-            spheroids: SpheroidFrames::default(),
-            ellipsoids: EllipsoidFrames::default(),
-            results: Vec::new(),
-            incidence: Incidence::default(),
-        }
+        RayonExecutor { pool: Arc::new(Pool(pool)) }
     }
 
     /// Threads in the pool.
@@ -129,6 +119,65 @@ impl RayonBackend {
         n >= PARALLEL_MIN_PARTICLES && self.threads() > 1
     }
 
+    /// The pool.
+    pub(crate) fn pool(&self) -> &rayon::ThreadPool {
+        &self.pool.0
+    }
+}
+
+impl Executor for RayonExecutor {
+    fn split(&self, n: usize) -> usize {
+        if self.parallel(n) { 4 * self.threads() } else { 1 }
+    }
+
+    fn run_tasks(&self, tasks: &mut [Task<'_>]) {
+        if tasks.len() < 2 {
+            tasks.iter_mut().for_each(|t| t());
+        } else {
+            self.pool().install(|| tasks.par_iter_mut().for_each(|t| t()));
+        }
+    }
+
+    fn entry(&self, n: usize) -> Option<Arc<dyn Entry>> {
+        self.parallel(n).then(|| self.pool.clone() as Arc<dyn Entry>)
+    }
+}
+
+/// The rayon backend.
+#[derive(Debug)]
+pub struct RayonBackend {
+    exec: RayonExecutor,
+    /// The small-system path (and the reference this backend reproduces).
+    serial: SerialBackend,
+    spheroids: SpheroidFrames,
+    ellipsoids: EllipsoidFrames,
+    results: Vec<Option<Gather>>,
+    incidence: Incidence,
+}
+
+impl RayonBackend {
+    /// A backend on its own pool of `threads` threads (0: one per core).
+    pub fn new(threads: usize) -> Self {
+        RayonBackend {
+            exec: RayonExecutor::new(threads),
+            serial: SerialBackend::new(),
+            spheroids: SpheroidFrames::default(),
+            ellipsoids: EllipsoidFrames::default(),
+            results: Vec::new(),
+            incidence: Incidence::default(),
+        }
+    }
+
+    /// Threads in the pool.
+    pub fn threads(&self) -> usize {
+        self.exec.threads()
+    }
+
+    /// Whether loops over `n` particles go parallel ([`RayonExecutor::parallel`]).
+    pub(crate) fn parallel(&self, n: usize) -> bool {
+        self.exec.parallel(n)
+    }
+
     /// Whether a pass over `pairs` listed pairs goes parallel (see [`RayonBackend::parallel`]).
     pub(crate) fn parallel_pairs(&self, pairs: usize) -> bool {
         pairs >= PARALLEL_MIN_PAIRS && self.threads() > 1
@@ -136,7 +185,7 @@ impl RayonBackend {
 
     /// The pool (shared with the `rayon-simd` backend).
     pub(crate) fn pool(&self) -> &rayon::ThreadPool {
-        &self.pool.0
+        self.exec.pool()
     }
 }
 
@@ -236,8 +285,8 @@ impl ForceBackend for RayonBackend {
         }
         let spheroids = sys.species.all_spheroids();
         self.incidence.update(list, state.len());
-        let RayonBackend { pool, spheroids: sf, ellipsoids: ef, results, incidence, .. } = self;
-        pool.0.install(|| {
+        let RayonBackend { exec, spheroids: sf, ellipsoids: ef, results, incidence, .. } = self;
+        exec.pool().install(|| {
             if spheroids {
                 par_prepare(sf, &sys.species, state);
                 parallel_pairs(&*sf, sys, state, list.pairs_mut(), results, incidence, out, which)
@@ -248,16 +297,8 @@ impl ForceBackend for RayonBackend {
         })
     }
 
-    fn split(&self, n: usize) -> usize {
-        if self.parallel(n) { 4 * self.threads() } else { 1 }
-    }
-
-    fn run_tasks(&self, tasks: &mut [Task<'_>]) {
-        if tasks.len() < 2 {
-            tasks.iter_mut().for_each(|t| t());
-        } else {
-            self.pool().install(|| tasks.par_iter_mut().for_each(|t| t()));
-        }
+    fn executor(&self) -> &dyn Executor {
+        &self.exec
     }
 
     fn needs_rebuild(&self, list: &NeighborList, state: &State, boxx: &LeesEdwards) -> bool {
@@ -275,10 +316,6 @@ impl ForceBackend for RayonBackend {
                 .reduce(|| (0.0, 0.0), merge_largest)
         });
         list.exceeds_skin(top, boxx)
-    }
-
-    fn entry(&self, n: usize) -> Option<Arc<dyn Entry>> {
-        self.parallel(n).then(|| self.pool.clone() as Arc<dyn Entry>)
     }
 
     fn rebuild_list(

@@ -9,16 +9,16 @@
 use crate::rayon_backend::{Gather, Incidence, merge_blocks, ordered_gather, par_prepare};
 use rayon::prelude::*;
 use spherojam_core::contact::lane::Lane;
+use spherojam_core::executor::Executor;
 use spherojam_core::force::{
-    BlockedTotals, EllipsoidFrames, Entry, ForceBackend, ForceOutput, ForceTotals, Frames,
-    SpheroidFrames, System, TOTALS_BLOCK, Task, Totals, serial_pairs,
+    BlockedTotals, EllipsoidFrames, ForceBackend, ForceOutput, ForceTotals, Frames, SpheroidFrames,
+    System, TOTALS_BLOCK, Totals, serial_pairs,
 };
 use spherojam_core::lees_edwards::LeesEdwards;
 use spherojam_core::neighbor::{NeighborList, PairEntry};
 use spherojam_core::pipeline::Pipeline;
 use spherojam_core::species::SpeciesTable;
 use spherojam_core::state::State;
-use std::sync::Arc;
 
 /// The lane type of the `simd` and `rayon-simd` backends: `f64x8` where AVX-512F is compiled
 /// in (one 512-bit vector), `f64x4` otherwise.
@@ -222,19 +222,11 @@ impl ForceBackend for RayonSimdBackend {
         self.rayon.rebuild_list(list, state, table, boxx);
     }
 
-    fn split(&self, n: usize) -> usize {
-        self.rayon.split(n)
-    }
-
-    fn run_tasks(&self, tasks: &mut [Task<'_>]) {
-        self.rayon.run_tasks(tasks);
+    fn executor(&self) -> &dyn Executor {
+        self.rayon.executor()
     }
 
     fn needs_rebuild(&self, list: &NeighborList, state: &State, boxx: &LeesEdwards) -> bool {
         self.rayon.needs_rebuild(list, state, boxx)
-    }
-
-    fn entry(&self, n: usize) -> Option<Arc<dyn Entry>> {
-        self.rayon.entry(n)
     }
 }

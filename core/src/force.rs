@@ -9,13 +9,13 @@
 use crate::contact::kernel::{self, MotionL, pair_terms, virial};
 use crate::contact::lane::Vec3L;
 use crate::contact::{Contact, ContactOptions, EllipsoidFrame, SpheroidFrame, contact_ellipsoids};
+use crate::executor::{Executor, Sequential};
 use crate::lees_edwards::LeesEdwards;
 use crate::math::{Mat3, Real, Vec3};
 use crate::neighbor::{NeighborList, PairEntry};
 use crate::orientation::Quat;
 use crate::species::SpeciesTable;
 use crate::state::State;
-use alloc::sync::Arc;
 use alloc::vec::Vec;
 
 /// How energy is dissipated.
@@ -416,9 +416,9 @@ pub fn reservoir_drag(sys: &System, state: &State, i: usize) -> (Vec3, Vec3) {
     (f, tau)
 }
 
-/// Computes all forces of a state. Called once per force evaluation (dynamic dispatch per
-/// step, never per pair). Object safe; `Send`, so a simulation can step on a pool's thread
-/// (see [`ForceBackend::entry`]).
+/// Computes all forces of a state and keeps its neighbour list. Called once per force
+/// evaluation (dynamic dispatch per step, never per pair). Object safe; `Send`, so a
+/// simulation can step on a pool's thread (see [`Executor::entry`]).
 pub trait ForceBackend: core::fmt::Debug + Send {
     /// Name, as listed by `spherojam backends`.
     fn name(&self) -> &'static str;
@@ -447,21 +447,6 @@ pub trait ForceBackend: core::fmt::Debug + Send {
         list.build(state, table, boxx);
     }
 
-    /// Into how many chunks the integrator should split its per-particle loops over `n`
-    /// particles (1: one task on the calling thread).
-    fn split(&self, n: usize) -> usize {
-        let _ = n;
-        1
-    }
-
-    /// Runs every task once, possibly in parallel (the integrator's per-particle loops, one
-    /// task per disjoint chunk of particles). The default runs them in order on this thread.
-    fn run_tasks(&self, tasks: &mut [Task<'_>]) {
-        for t in tasks {
-            t();
-        }
-    }
-
     /// Whether the list must be rebuilt for `state`: [`NeighborList::needs_rebuild`] by
     /// default; a parallel backend may reduce [`NeighborList::largest_displacements`] of
     /// chunks with [`crate::neighbor::merge_largest`], which gives the same answer.
@@ -469,26 +454,12 @@ pub trait ForceBackend: core::fmt::Debug + Send {
         list.needs_rebuild(state, boxx)
     }
 
-    /// Where a step of `n` particles should run. A parallel backend returns its pool, so that
-    /// [`crate::simulation::Simulation::step`] runs on one of the pool's threads and each
-    /// parallel region of the step (integrator loops, pair pass, gather) is a join inside the
-    /// pool, not a job injected from outside it (which puts the caller to sleep and wakes it
-    /// again, three times a step). `None` (the default, and for systems too small to split):
-    /// on the calling thread.
-    fn entry(&self, n: usize) -> Option<Arc<dyn Entry>> {
-        let _ = n;
-        None
+    /// The executor the backend's work runs on, shared with the integrator's loops
+    /// ([`Sequential`] by default).
+    fn executor(&self) -> &dyn Executor {
+        &Sequential
     }
 }
-
-/// A place to run a closure, for [`ForceBackend::entry`]: a thread pool's thread.
-pub trait Entry: Send + Sync {
-    /// Runs `f` there and returns when it has returned.
-    fn run(&self, f: &mut (dyn FnMut() + Send));
-}
-
-/// One chunk of an integrator loop, for [`ForceBackend::run_tasks`].
-pub type Task<'a> = alloc::boxed::Box<dyn FnMut() + Send + 'a>;
 
 /// The serial reference backend: every other backend must reproduce it.
 #[derive(Clone, Debug, Default)]

@@ -27,6 +27,7 @@ compile_error!("spherojam-core needs feature `std` or feature `libm` for its mat
 
 pub mod analysis;
 pub mod contact;
+pub mod executor;
 pub mod fit;
 pub mod force;
 pub mod integrate;

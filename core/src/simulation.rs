@@ -3,8 +3,9 @@
 //! It knows nothing about files; an observer receives a [`Sample`] every `k` steps.
 
 use crate::Quat;
+use crate::executor::Task;
 use crate::force::{
-    Dissipation, ForceBackend, ForceOutput, ForceTotals, System, Task, Totals, add_reservoir_drag,
+    Dissipation, ForceBackend, ForceOutput, ForceTotals, System, Totals, add_reservoir_drag,
 };
 use crate::integrate::{
     Dynamics, Rigid, advance_quat, free_rotation, overdamped_velocities, trapezoid_quat,
@@ -404,16 +405,16 @@ impl Simulation {
     }
 
     /// One step: velocity Verlet for inertial dynamics, Heun for overdamped; on the backend's
-    /// [`ForceBackend::entry`], if it has one.
+    /// [`crate::executor::Executor::entry`], if it has one.
     pub fn step(&mut self) -> Result<(), SimError> {
         self.on_entry(Simulation::step_here)
     }
 
     /// Runs `f` on this simulation where its steps run: on the backend's
-    /// [`ForceBackend::entry`] if it has one (a thread of its pool), else here. For timing
+    /// [`crate::executor::Executor::entry`] if it has one (a thread of its pool), else here. For timing
     /// force evaluations as the steps see them.
     pub fn on_entry<R: Send>(&mut self, f: impl FnOnce(&mut Simulation) -> R + Send) -> R {
-        match self.backend.entry(self.state.len()) {
+        match self.backend.executor().entry(self.state.len()) {
             Some(entry) => {
                 let (mut f, mut result) = (Some(f), None);
                 entry.run(&mut || result = f.take().map(|f| f(self)));
@@ -444,13 +445,13 @@ impl Simulation {
 
     /// Velocity Verlet with one force evaluation (see [`crate::integrate`]); leaves the
     /// forces of the new state valid. The per-particle loops run as
-    /// [`ForceBackend::split`] chunks through [`ForceBackend::run_tasks`]; every particle's
+    /// [`crate::executor::Executor::split`] chunks through [`crate::executor::Executor::run_tasks`]; every particle's
     /// arithmetic is the same for any split. Returns the first particle whose position or
     /// velocities are not finite after the step (checked in the last loop, chunk by chunk).
     fn verlet_step(&mut self) -> Option<usize> {
         let n = self.state.len();
         let (dt, h) = (self.dt, 0.5 * self.dt);
-        let chunk = n.div_ceil(self.backend.split(n).max(1)).max(1);
+        let chunk = n.div_ceil(self.backend.executor().split(n).max(1)).max(1);
         let mut bad: Vec<Option<usize>> = alloc::vec![None; n.div_ceil(chunk)];
         // The loop below writes every position, orientation and velocity of the predicted
         // state; only its species (and lengths) must be those of the state.
@@ -496,7 +497,7 @@ impl Simulation {
                     }
                 }));
             }
-            self.backend.run_tasks(&mut tasks);
+            self.backend.executor().run_tasks(&mut tasks);
         }
         let which = self.totals_for(self.step + 1);
         self.totals = evaluate(
@@ -537,20 +538,20 @@ impl Simulation {
                     }
                 }));
             }
-            self.backend.run_tasks(&mut tasks);
+            self.backend.executor().run_tasks(&mut tasks);
         }
         self.forces_valid = true;
         bad.into_iter().flatten().next()
     }
 
     /// Heun's method for overdamped dynamics (two force evaluations). The per-particle loops
-    /// run as chunks through [`ForceBackend::run_tasks`], as in [`Simulation::verlet_step`].
+    /// run as chunks through [`crate::executor::Executor::run_tasks`], as in [`Simulation::verlet_step`].
     /// Returns the first particle whose position or velocities are not finite after the step.
     fn heun_step(&mut self) -> Option<usize> {
         let n = self.state.len();
         let dt = self.dt;
         let lift = self.sys.boxx.shear_rate * self.sys.boxx.lengths().y;
-        let chunk = n.div_ceil(self.backend.split(n).max(1)).max(1);
+        let chunk = n.div_ceil(self.backend.executor().split(n).max(1)).max(1);
         let mut bad: Vec<Option<usize>> = alloc::vec![None; n.div_ceil(chunk)];
         if self.pred.len() != n || self.pred.species != self.state.species {
             self.pred.clone_from(&self.state);
@@ -583,7 +584,7 @@ impl Simulation {
                     }
                 }));
             }
-            self.backend.run_tasks(&mut tasks);
+            self.backend.executor().run_tasks(&mut tasks);
         }
         // The predictor's totals are not used.
         evaluate(
@@ -620,7 +621,7 @@ impl Simulation {
                     }
                 }));
             }
-            self.backend.run_tasks(&mut tasks);
+            self.backend.executor().run_tasks(&mut tasks);
         }
         self.forces_valid = false;
         bad.into_iter().flatten().next()
