@@ -30,10 +30,6 @@ pub enum Dissipation {
 }
 
 impl Dissipation {
-    /// Every variant.
-    pub fn all() -> [Dissipation; 2] {
-        [Dissipation::Contact, Dissipation::Reservoir]
-    }
     /// Short name (`cd`, `rd`).
     pub fn name(self) -> &'static str {
         match self {

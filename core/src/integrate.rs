@@ -41,10 +41,6 @@ pub enum Dynamics {
 }
 
 impl Dynamics {
-    /// Every variant.
-    pub fn all() -> [Dynamics; 2] {
-        [Dynamics::Inertial, Dynamics::Overdamped]
-    }
     /// Short name.
     pub fn name(self) -> &'static str {
         match self {

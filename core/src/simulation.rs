@@ -4,9 +4,7 @@
 
 use crate::Quat;
 use crate::executor::Task;
-use crate::force::{
-    Dissipation, ForceBackend, ForceOutput, ForceTotals, System, Totals, add_reservoir_drag,
-};
+use crate::force::{ForceBackend, ForceOutput, ForceTotals, System, Totals, add_reservoir_drag};
 use crate::integrate::{
     Dynamics, Rigid, advance_quat, free_rotation, overdamped_velocities, trapezoid_quat,
 };
@@ -35,7 +33,9 @@ pub enum SimError {
         value: Real,
     },
     /// Overdamped dynamics needs reservoir dissipation.
-    #[error("overdamped dynamics needs reservoir dissipation (rd); use --dynamics inertial for cd")]
+    #[error(
+        "overdamped dynamics needs reservoir dissipation (rd): contact dissipation (cd) runs inertial"
+    )]
     OverdampedNeedsRd,
     /// Two particles overlap so deeply that the contact model is meaningless (their centres
     /// nearly coincide).
@@ -643,10 +643,5 @@ impl Simulation {
             self.step()?;
         }
         Ok(())
-    }
-
-    /// Whether the dissipation is reservoir (for observers).
-    pub fn is_rd(&self) -> bool {
-        self.sys.model.dissipation == Dissipation::Reservoir
     }
 }

@@ -56,9 +56,4 @@ impl SpeciesTable {
     pub fn max_bounding_radius(&self) -> Real {
         self.species.iter().map(|s| s.shape.bounding_radius()).fold(0.0, Real::max)
     }
-
-    /// Smallest mass over all species.
-    pub fn min_mass(&self) -> Real {
-        self.species.iter().map(|s| s.mass).fold(Real::INFINITY, Real::min)
-    }
 }

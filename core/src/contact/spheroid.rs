@@ -16,12 +16,12 @@
 //! iteration. The cross-product forms of `|u x r|^2` avoid cancellation for `r` nearly along
 //! `u`.
 //!
-//! The code is written once over lanes in [`super::kernel`] (`solve_spheroids`); [`solve`]
-//! is its `f64` instantiation, so the SIMD backends and the scalar kernel cannot drift apart.
+//! The code is written once over lanes in [`super::kernel`] (`solve_spheroids`); the scalar
+//! path runs it on `f64` lanes, so the SIMD backends and the scalar kernel cannot drift apart.
 
-use super::kernel::{self, SpheroidL};
+use super::ContactOptions;
+use super::kernel::SpheroidL;
 use super::lane::Vec3L;
-use super::{ContactOptions, PwSolution};
 use crate::math::{Real, Vec3};
 use crate::shape::Ellipsoid;
 
@@ -66,22 +66,4 @@ impl SpheroidFrame {
     pub fn lanes(&self) -> SpheroidL<Real> {
         SpheroidL { axis: Vec3L::from_vec3(&self.axis), a2: self.a2, b2: self.b2 }
     }
-}
-
-/// Solves for `lambda` between two spheroids; `r = r_B - r_A`.
-pub fn solve(
-    r: &Vec3,
-    a: &SpheroidFrame,
-    b: &SpheroidFrame,
-    opts: ContactOptions,
-) -> Option<PwSolution> {
-    let sol = kernel::solve_spheroids(
-        &Vec3L::from_vec3(r),
-        &a.lanes(),
-        &b.lanes(),
-        lane_guess(&opts),
-        opts.reject_separated,
-    )
-    .ok()?;
-    Some(PwSolution { lambda: sol.lambda, y: sol.y.to_vec3(), iterations: sol.iterations as u32 })
 }
