@@ -1,7 +1,7 @@
 //! Seeded workloads shared by the criterion benches and `spherojam bench`: the contact kernel
 //! on pairs of a dense packing, and sheared steady states of N = 64, 1024, 16384 particles.
 //!
-//! Bench states (cached under `target/bench-states/`, regenerated when missing): a prolate
+//! Bench states (cached under [`cache_dir`], regenerated when missing): a prolate
 //! packing (`alpha = 1.3`, `phi = 0.66`) and an oblate one (`alpha = 0.8`, `phi = 0.70`), CD
 //! with `k_d = 0.5`, from a seeded random start. Shearing to strain 1 at the production rate
 //! `1e-4` would take 2e5 steps (hours at N = 16384), so the states are sheared to strain 1 at
@@ -99,11 +99,27 @@ pub const BENCH_SAMPLE_EVERY: u64 = 100;
 /// The benchmark shear rate.
 pub const BENCH_RATE: f64 = 1e-4;
 
-fn cache_dir() -> PathBuf {
-    let target = std::env::var_os("CARGO_TARGET_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../target"));
-    target.join("bench-states")
+static CACHE: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+
+/// Caches bench states under `dir` from now on (`spherojam bench --cache DIR`); the first call
+/// wins.
+pub fn use_cache_dir(dir: PathBuf) {
+    let _ = CACHE.set(dir);
+}
+
+/// Where bench states are cached: [`use_cache_dir`]'s directory, else `SPHEROJAM_CACHE` if set, else `$XDG_CACHE_HOME/spherojam`,
+/// else `$HOME/.cache/spherojam`, else the temporary directory; never the build tree (an
+/// installed binary must not write where it was built). Each under `bench-states/`.
+pub fn cache_dir() -> PathBuf {
+    if let Some(d) = CACHE.get() {
+        return d.join("bench-states");
+    }
+    let var = |k: &str| std::env::var_os(k).filter(|v| !v.is_empty()).map(PathBuf::from);
+    let base = var("SPHEROJAM_CACHE")
+        .or_else(|| var("XDG_CACHE_HOME").map(|d| d.join("spherojam")))
+        .or_else(|| var("HOME").map(|d| d.join(".cache").join("spherojam")))
+        .unwrap_or_else(|| std::env::temp_dir().join("spherojam"));
+    base.join("bench-states")
 }
 
 const MAGIC: &[u8; 8] = b"SPHJBST3";

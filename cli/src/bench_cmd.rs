@@ -6,7 +6,8 @@
 //! the time of a step split into force evaluation, list upkeep and the integrator.
 //!
 //! States are the cached sheared steady states of `spherojam-benches` (prolate, alpha = 1.3,
-//! phi = 0.66, CD, gamma_dot = 1e-4), generated on first use under `target/bench-states/`.
+//! phi = 0.66, CD, gamma_dot = 1e-4), generated on first use under the cache directory (`SPHEROJAM_CACHE`, else
+//! `$XDG_CACHE_HOME/spherojam` or `~/.cache/spherojam`).
 
 use crate::error::CliError;
 use serde_json::json;
@@ -45,6 +46,10 @@ pub struct BenchArgs {
     /// Also write the table as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Cache the bench states under DIR/bench-states [SPHEROJAM_CACHE, else
+    /// $XDG_CACHE_HOME/spherojam or ~/.cache/spherojam].
+    #[arg(long, value_name = "DIR")]
+    pub cache: Option<PathBuf>,
 }
 
 fn memory_kib(key: &str) -> Option<u64> {
@@ -86,6 +91,9 @@ fn fresh_simulation(
 
 /// Runs the command.
 pub fn run(a: &BenchArgs) -> Result<(), CliError> {
+    if let Some(d) = &a.cache {
+        spherojam_benches::use_cache_dir(d.clone());
+    }
     let ns: Vec<usize> =
         a.n.split(',')
             .map(|x| {
