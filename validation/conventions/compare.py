@@ -74,6 +74,16 @@ def main():
             s2, d2 = cell(phi / a)
             out.append(f"| {phi:g} | {m:.3f} ± {e:.3f} ({n} seeds) | {s1} | {d1} | {s2} | {d2} |")
         out.append("")
+    for conv in ("volume", "long"):
+        p = os.path.join(d, f"bagnold-{conv}.csv")
+        if not os.path.exists(p):
+            continue
+        out += [f"### alpha = 1.3, {conv} semi-axes: B_p at phi = 0.52 and eta_p at 0.60 per rate and seed", "",
+                "| phi | gamma_dot | seed | z | B_p | eta_p | p_el / p |", "| --- | --- | --- | --- | --- | --- | --- |"]
+        for r in sorted(rows(p), key=lambda r: (r["phi"], r["shear_rate"], r["seed"])):
+            out.append(f"| {r['phi']:g} | {r['shear_rate']:g} | {int(r['seed'])} | {r['z']:.3f} | "
+                       f"{r['B_p']:.3g} ± {r['B_p_err']:.2g} | {r['eta_p']:.3g} ± {r['eta_p_err']:.2g} | {r['p_el_over_p']:.3f} |")
+        out.append("")
     print("\n".join(out))
 
 
