@@ -46,6 +46,11 @@ pub struct RunConfig {
     pub phi_convention: String,
     /// Aspect ratio `a/b` of both species.
     pub alpha: f64,
+    /// Semi-axes from alpha and the nominal radius R: `volume` (`a = R alpha^(2/3)`,
+    /// `b = c = R alpha^(-1/3)`, the volume of the sphere of radius R) or `long` (the long
+    /// semi-axis is R; the density then makes the small particle's mass 1).
+    #[serde(skip_serializing_if = "is_volume")]
+    pub axes: String,
     /// Size ratio big/small.
     pub size_ratio: f64,
     /// Fraction of big particles.
@@ -131,6 +136,7 @@ impl Default for RunConfig {
             phi: 0.65,
             phi_convention: "volume".into(),
             alpha: 1.3,
+            axes: "volume".into(),
             size_ratio: 1.4,
             big_fraction: 0.5,
             density: None,
@@ -178,7 +184,7 @@ pub struct RunArgs {
     /// DIR/run.toml (only --quiet may be given besides, and --strain X, with --transient, to
     /// extend a shear run to the larger strain X, as if it had been run there directly).
     #[arg(long, value_name = "DIR", conflicts_with_all = [
-        "config", "force", "n", "phi", "phi_convention", "alpha", "size_ratio", "big_fraction", "ke", "kd",
+        "config", "force", "n", "phi", "phi_convention", "alpha", "axes", "size_ratio", "big_fraction", "ke", "kd",
         "dissipation", "dynamics", "shear_rate", "steps", "dt",
         "sample_every", "snapshot_every", "gsd", "per_particle", "checkpoint_every", "seed", "init", "init_phi", "backend", "threads", "out",
         "relax_p_stop", "relax_time_max", "fit_p_min", "fit_p_max",
@@ -203,6 +209,10 @@ pub struct RunArgs {
     /// Aspect ratio a/b, in [0.1, 10] [1.3].
     #[arg(long)]
     pub alpha: Option<f64>,
+    /// Semi-axes from alpha: volume (the volume of the sphere of the nominal radius) or long
+    /// (the long semi-axis is the nominal radius, small mass 1) [volume].
+    #[arg(long)]
+    pub axes: Option<String>,
     /// Size ratio big/small [1.4].
     #[arg(long = "size-ratio")]
     pub size_ratio: Option<f64>,
@@ -321,6 +331,7 @@ impl RunArgs {
             phi,
             phi_convention,
             alpha,
+            axes,
             size_ratio,
             big_fraction,
             ke,
@@ -625,6 +636,35 @@ impl RunConfig {
             Ellipsoid::from_semi_axes(a[0], a[1], a[2])
                 .map_err(|e| CliError::Input(format!("{key}: {e}")))
         };
+        match c.axes.as_str() {
+            "volume" => {}
+            "long" if c.small_axes.is_some() || c.big_axes.is_some() => {
+                return Err(CliError::Input(
+                    "axes = long derives the semi-axes from alpha: drop small_axes and big_axes"
+                        .into(),
+                ));
+            }
+            "long" => {
+                // The long semi-axis is R: prolate a = R, b = c = R / alpha; oblate b = c = R,
+                // a = alpha R.
+                let long = |r: f64| {
+                    let (a, b) = if c.alpha >= 1.0 { (r, r / c.alpha) } else { (c.alpha * r, r) };
+                    Ellipsoid::from_semi_axes(a, b, b)
+                        .map_err(|e| CliError::Input(format!("axes: {e}")))
+                };
+                let small = long(mixture.small_radius)?;
+                let big = long(mixture.small_radius * c.size_ratio)?;
+                if c.density.is_none() {
+                    mixture.density = 1.0 / small.volume();
+                }
+                mixture.shapes = Some((small, big));
+            }
+            other => {
+                return Err(CliError::Input(format!(
+                    "axes must be volume or long, got {other} (flag --axes, TOML key axes)"
+                )));
+            }
+        }
         match (c.small_axes, c.big_axes) {
             (None, None) => {}
             (Some(s), Some(b)) => {
@@ -702,6 +742,7 @@ alpha = {alpha}              # aspect ratio a/b of both species, in [0.1, 10] (>
 size_ratio = {sr}         # nominal radius big/small, in [1, 10]; small R = 0.5
 big_fraction = {bf}       # fraction of big particles, in [0, 1]
 # density = 1.909859     # mass per volume; default gives the small particle mass 1
+# axes = "long"          # semi-axes from alpha: "volume" (sphere volume) or "long" (long semi-axis R, small mass 1) ["volume"]
 # small_axes = [0.6, 0.45, 0.45]   # explicit semi-axes [a, b, c] (body x, y, z) of the small species
 # big_axes = [0.84, 0.63, 0.63]    # ... and of the big one (give both or neither; overrides alpha)
 

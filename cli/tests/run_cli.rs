@@ -616,6 +616,23 @@ fn the_seed_phi_convention_scales_oblate_packing_fractions() {
         bin().args(["shear", "--phi-convention", "long"]).arg("--out").arg(root.join("bad")),
         "phi_convention must be volume or seed",
     );
+    // axes = long: the long semi-axis is R and the small mass 1, as with these explicit axes.
+    let toml = root.join("explicit.toml");
+    std::fs::write(&toml, "small_axes = [0.5, 0.38461538461538464, 0.38461538461538464]\nbig_axes = [0.7, 0.5384615384615385, 0.5384615384615385]\ndensity = 3.227662245903638\n").unwrap();
+    let long = lattice("long", &["--alpha", "1.3", "--axes", "long"]);
+    let explicit = lattice("explicit", &["--config", toml.to_str().unwrap()]);
+    assert!((long[0] / explicit[0] - 1.0).abs() < 1e-12, "{long:?} vs {explicit:?}");
+    let (fl, fe) = (&last_frame(&root.join("long")), &last_frame(&root.join("explicit")));
+    for (a, b) in fl.shapes.iter().zip(&fe.shapes) {
+        assert!((a - b).norm() < 1e-15, "{a:?} vs {b:?}");
+    }
+    let text = String::from_utf8(read(&root.join("long/snapshots.xyz"))).unwrap();
+    let small = text.lines().nth(2).unwrap().split_whitespace().nth(18).unwrap();
+    assert!((small.parse::<f64>().unwrap() - 1.0).abs() < 1e-12, "small mass {small}");
+    refused(
+        bin().args(["shear", "--axes", "short"]).arg("--out").arg(root.join("bad")),
+        "axes must be volume or long",
+    );
 }
 
 #[test]
