@@ -1,4 +1,4 @@
-//! `spherojam collapse | mapping | relaxation TABLE.csv`: the fits of `spherojam_core::fit`
+//! `spherojam collapse | mapping | relaxation TABLE.csv`: the fits of `spherojam_analysis::fit`
 //! on a table from `spherojam collect`, with a report on standard output, optional JSON, and
 //! plots. `spherojam plot-table` draws the rheology, contact and orientation curves.
 //!
@@ -8,7 +8,7 @@
 use crate::error::CliError;
 use crate::plot::{PlotSpec, Series, SeriesStyle, render};
 use serde_json::json;
-use spherojam_core::fit::{
+use spherojam_analysis::fit::{
     CollapseFit, CollapseOptions, Estimate, FitStats, MappingOptions, MappingPoint, Param, Point,
     RelaxationOptions, Window, collapse, mapping, relaxation,
 };
@@ -182,7 +182,7 @@ fn line(name: &str, e: &Estimate) -> String {
     format!("{name:<10} = {:.6} +- {:.6}\n", e.value, e.error)
 }
 
-fn fit_err(e: spherojam_core::fit::FitError) -> CliError {
+fn fit_err(e: spherojam_analysis::fit::FitError) -> CliError {
     CliError::Input(format!("fit failed: {e}"))
 }
 

@@ -6,8 +6,8 @@
 
 use crate::error::CliError;
 use serde_json::{Map, Value, json};
+use spherojam_analysis::{BlockEstimate, block_average, line_fit};
 use spherojam_core::Mat3;
-use spherojam_core::analysis::{BlockEstimate, block_average, line_fit};
 use spherojam_core::observe::largest_eigen;
 use std::path::Path;
 

@@ -25,10 +25,8 @@ extern crate std;
 #[cfg(not(any(feature = "std", feature = "libm")))]
 compile_error!("spherojam-core needs feature `std` or feature `libm` for its math");
 
-pub mod analysis;
 pub mod contact;
 pub mod executor;
-pub mod fit;
 pub mod force;
 pub mod integrate;
 pub mod lees_edwards;

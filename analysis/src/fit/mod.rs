@@ -2,9 +2,7 @@
 //! scaling collapse of pressure or shear stress (eq. 1.14), the soft- to hard-core mapping
 //! (eq. 1.18) and the divergence of the relaxation time (eqs. 1.4-1.5).
 //!
-//! Plain data in, plain data out: no files, no printing. Only with feature `std` (the
-//! default): the `levenberg-marquardt` crate is itself `no_std`, but its build script pulls in
-//! dependencies with `std` features, which the no_std build of this crate must not have.
+//! Plain data in, plain data out: no files, no printing.
 //!
 //! ## How every fit works
 //! All three models are fitted in log space with the Levenberg-Marquardt algorithm of the
@@ -38,12 +36,8 @@
 //!   [`CollapseFit::mapping_exponent`]; the mapping's `A`, `c` and `w` are reported separately
 //!   (physics.md correction 4).
 
-#![cfg(feature = "std")]
-
-use crate::math::{Real, exp, ln};
-use alloc::vec;
-use alloc::vec::Vec;
 use nalgebra::{DMatrix, DVector};
+use spherojam_core::math::{Real, exp, ln};
 
 /// Below this reciprocal condition number (smallest over largest singular value of the
 /// weighted Jacobian with unit-norm columns) a fit is [`FitError::Singular`].

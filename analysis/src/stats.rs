@@ -1,8 +1,7 @@
 //! Statistics over plain data: block-averaged standard errors of correlated time series and
 //! least-squares line fits. No files, no allocation beyond a scratch vector.
 
-use crate::math::{Real, sqrt};
-use alloc::vec::Vec;
+use spherojam_core::math::{Real, sqrt};
 
 /// Mean and standard error of a correlated series.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -109,7 +108,7 @@ pub fn line_fit(x: &[Real], y: &[Real]) -> Option<LineFit> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rng::{Xoshiro256pp, uniform};
+    use spherojam_core::rng::{Xoshiro256pp, uniform};
 
     fn gaussian(rng: &mut Xoshiro256pp) -> Real {
         // Sum of 12 uniforms: mean 6, variance 1.

@@ -1,8 +1,8 @@
 //! Tests of the fits on synthetic data with known parameters.
 use super::*;
-use crate::math::sqrt;
-use crate::rng::Xoshiro256pp;
 use levenberg_marquardt::LeastSquaresProblem;
+use spherojam_core::math::sqrt;
+use spherojam_core::rng::Xoshiro256pp;
 
 // Truth of the synthetic tables, in the seed's conventions (h < 0).
 const PHI_J: Real = 0.645;

@@ -2,12 +2,10 @@
 //! problem, the resampling of the data from their error bars.
 
 use super::{Estimate, FitError, FitStats, SINGULAR_RCOND};
-use crate::math::{PI, Real, ln, sin_cos, sqrt};
-use crate::rng::{Xoshiro256pp, uniform};
-use alloc::vec;
-use alloc::vec::Vec;
 use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt, TerminationReason};
 use nalgebra::{DMatrix, DVector, Dyn, Owned};
+use spherojam_core::math::{PI, Real, ln, sin_cos, sqrt};
+use spherojam_core::rng::{Xoshiro256pp, uniform};
 
 /// Residual given to a point where the model is undefined at trial parameters: the step is
 /// rejected by the trust region, which then shrinks.
