@@ -11,13 +11,16 @@ use spherojam_backends::BackendKind;
 use spherojam_core::contact::{ContactOptions, EllipsoidFrame, SpheroidFrame, contact_spheroids};
 use spherojam_core::force::{Model, System};
 use spherojam_core::integrate::{DEFAULT_DT, Dynamics};
+use spherojam_core::neighbor::ListState;
 use spherojam_core::neighbor::{DEFAULT_SKIN, NeighborList};
 use spherojam_core::rng::{Xoshiro256pp, uniform_in, unit_quaternion, unit_vector};
 use spherojam_core::setup::{Mixture, sheared_mixture};
 use spherojam_core::simulation::Simulation;
+use spherojam_core::simulation::Snapshot;
 use spherojam_core::state::State;
-use spherojam_core::{Ellipsoid, Quat, Vec3};
-use std::path::PathBuf;
+use spherojam_core::{Ellipsoid, Vec3};
+use spherojam_io::checkpoint::{self, Checkpoint};
+use std::path::{Path, PathBuf};
 
 /// One pair of the kernel benchmark: separation `r = r_B - r_A` and both bodies in the form
 /// of each path.
@@ -122,44 +125,31 @@ pub fn cache_dir() -> PathBuf {
     base.join("bench-states")
 }
 
-const MAGIC: &[u8; 8] = b"SPHJBST3";
-
+/// A bench state in the checkpoint codec of `spherojam-io` (the strain as `strain_base`).
 fn encode(state: &State, strain: f64) -> Vec<u8> {
-    let mut out = MAGIC.to_vec();
-    let mut put = |x: f64| out.extend_from_slice(&x.to_bits().to_le_bytes());
-    put(strain);
-    put(state.len() as f64);
-    for i in 0..state.len() {
-        for v in [state.pos[i], state.vel[i], state.omega[i]] {
-            v.iter().for_each(|&x| put(x));
-        }
-        state.quat[i].to_array().into_iter().for_each(&mut put);
-        put(state.species[i] as f64);
-    }
-    out
+    checkpoint::encode(&Checkpoint {
+        config_toml: String::new(),
+        timeseries_len: 0,
+        snapshots_len: 0,
+        trajectory_len: 0,
+        contacts_len: 0,
+        finished: false,
+        snap: Snapshot {
+            state: state.clone(),
+            list: ListState { pairs: vec![], ref_pos: vec![], ref_strain: 0.0 },
+            step: 0,
+            time: 0.0,
+            shear_rate: BENCH_RATE,
+            strain_base: strain,
+            step_base: 0,
+            forces: None,
+        },
+    })
 }
 
-fn decode(data: &[u8]) -> Option<(State, f64)> {
-    if data.len() < 24 || &data[..8] != MAGIC {
-        return None;
-    }
-    let words: Vec<f64> = data[8..]
-        .chunks_exact(8)
-        .map(|c| f64::from_bits(u64::from_le_bytes(c.try_into().unwrap())))
-        .collect();
-    let (strain, n) = (words[0], words[1] as usize);
-    if words.len() != 2 + 14 * n {
-        return None;
-    }
-    let mut s = State { pos: vec![], vel: vec![], quat: vec![], omega: vec![], species: vec![] };
-    for w in words[2..].chunks_exact(14) {
-        s.pos.push(Vec3::new(w[0], w[1], w[2]));
-        s.vel.push(Vec3::new(w[3], w[4], w[5]));
-        s.omega.push(Vec3::new(w[6], w[7], w[8]));
-        s.quat.push(Quat::from_array([w[9], w[10], w[11], w[12]]));
-        s.species.push(w[13] as u16);
-    }
-    Some((s, strain))
+fn decode(data: &[u8], path: &Path) -> Option<(State, f64)> {
+    let c = checkpoint::decode(data, path).ok()?;
+    Some((c.snap.state, c.snap.strain_base))
 }
 
 /// A sheared steady state of `n` particles (cached; generated with the rayon backend when
@@ -175,7 +165,7 @@ pub fn bench_simulation(
         sheared_mixture(&Mixture::new(n, phi, alpha), Model::default(), BENCH_RATE, 2017)
             .expect("bench system");
     let path = cache_dir().join(format!("{}-{n}.bin", packing.name()));
-    let (state, strain) = match std::fs::read(&path).ok().and_then(|d| decode(&d)) {
+    let (state, strain) = match std::fs::read(&path).ok().and_then(|d| decode(&d, &path)) {
         Some(s) if s.0.len() == n => s,
         _ => {
             let s = preshear(sys.clone(), fresh);

@@ -93,7 +93,7 @@ pub struct RunConfig {
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub gsd: bool,
     /// Also write per-particle forces, torques and virials and the contact list at snapshot
-    /// times (`crate::per_particle`).
+    /// times (`spherojam_io::per_particle`).
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub per_particle: bool,
     /// Checkpoint interval: a strain (`0.05`) or a wall-clock time (`90s`, `10m`, `2h`).

@@ -39,3 +39,14 @@ impl CliError {
         }
     }
 }
+
+impl From<spherojam_io::IoError> for CliError {
+    fn from(e: spherojam_io::IoError) -> Self {
+        use spherojam_io::IoError as E;
+        match e {
+            E::Read { path, source } => CliError::Read { path, source },
+            E::Write { path, source } => CliError::Write { path, source },
+            E::Format(msg) => CliError::Input(msg),
+        }
+    }
+}

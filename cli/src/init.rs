@@ -1,6 +1,6 @@
 //! Starting a run from a state on disk (`--init FILE`, TOML key `init`): the last frame of an
-//! extended XYZ file (written by spherojam, OVITO or ASE; see [`crate::xyz::parse`]), of a GSD
-//! file in HOOMD's schema ([`crate::gsd::read_last_frame`]; single precision, so not the
+//! extended XYZ file (written by spherojam, OVITO or ASE; see [`spherojam_io::xyz::parse`]), of a GSD
+//! file in HOOMD's schema ([`spherojam_io::gsd::read_last_frame`]; single precision, so not the
 //! parent's state bit for bit), a checkpoint file (`checkpoint.bin`: its state bit for bit,
 //! with the box and strain of its run), or the final state of a finished run directory (the last frame of its `snapshots.xyz`, which is
 //! that state bit for bit). The particle count, the box, the strain and the packing fraction
@@ -8,11 +8,11 @@
 //! semi-axes. Particles without velocities start on the affine flow.
 
 use crate::error::CliError;
-use crate::xyz;
 use spherojam_core::Vec3;
 use spherojam_core::lees_edwards::LeesEdwards;
 use spherojam_core::species::SpeciesTable;
 use spherojam_core::state::State;
+use spherojam_io::xyz;
 use std::path::{Path, PathBuf};
 
 /// A starting state read from a file.
@@ -75,7 +75,7 @@ pub fn read(path: &Path) -> Result<InitState, CliError> {
     if bytes.starts_with(&0x65DF_65DF_65DF_65DFu64.to_le_bytes()) {
         return from_gsd(path, &file, &bytes);
     }
-    if bytes.starts_with(crate::checkpoint::MAGIC) {
+    if bytes.starts_with(spherojam_io::checkpoint::MAGIC) {
         return from_checkpoint(path, &file, &bytes);
     }
     let text = String::from_utf8(bytes).map_err(|_| {
@@ -117,7 +117,7 @@ pub fn read(path: &Path) -> Result<InitState, CliError> {
 /// The state of a checkpoint (bit for bit), with the box and strain of its run: the box of
 /// the run's configuration (or of its own `init`), the strain where its step had taken it.
 fn from_checkpoint(source: &Path, file: &Path, bytes: &[u8]) -> Result<InitState, CliError> {
-    let ck = crate::checkpoint::decode(bytes, file)?;
+    let ck = spherojam_io::checkpoint::decode(bytes, file)?;
     let origin = format!("init: the configuration in {}", file.display());
     let cfg = crate::config::parse_config(&ck.config_toml, &origin)?;
     let res = cfg.validate(crate::config::Protocol::Shear)?;
@@ -158,7 +158,7 @@ fn from_checkpoint(source: &Path, file: &Path, bytes: &[u8]) -> Result<InitState
 /// The last frame of a GSD file as a starting state.
 fn from_gsd(source: &Path, file: &Path, bytes: &[u8]) -> Result<InitState, CliError> {
     let bad = |why: String| CliError::Input(format!("init: {}: {why}", file.display()));
-    let f = crate::gsd::read_last_frame(bytes).map_err(bad)?;
+    let f = spherojam_io::gsd::read_last_frame(bytes).map_err(bad)?;
     let mut species = Vec::with_capacity(f.typeid.len());
     for &t in &f.typeid {
         let name =

@@ -2,18 +2,14 @@
 //! output formats and commands. All physics comes from `spherojam-core`.
 
 pub mod bench_cmd;
-pub mod checkpoint;
 pub mod collect;
 pub mod config;
 pub mod contact_cmd;
 pub mod error;
 pub mod fit_cmd;
-pub mod gsd;
 pub mod init;
-pub mod per_particle;
 pub mod plot;
 pub mod run;
 pub mod summary;
 pub mod sweep;
 pub mod validate;
-pub mod xyz;

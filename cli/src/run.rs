@@ -7,13 +7,9 @@
 //! the relaxation if this is its first step, sample, snapshot, check the stop conditions,
 //! step.
 
-use crate::checkpoint::{self, Checkpoint};
 use crate::config::{CheckpointEvery, Protocol, Resolved, RunArgs, RunConfig, parse_config};
 use crate::error::CliError;
-use crate::gsd::Trajectory;
-use crate::per_particle::{CONTACTS, CONTACTS_HEADER, PerParticle};
 use crate::summary::{Table, summarize};
-use crate::xyz;
 use indicatif::{ProgressBar, ProgressStyle};
 use spherojam_backends::BackendKind;
 use spherojam_core::force::{SerialBackend, System};
@@ -21,6 +17,10 @@ use spherojam_core::neighbor::NeighborList;
 use spherojam_core::observe::Sample;
 use spherojam_core::setup::sheared_mixture;
 use spherojam_core::simulation::Simulation;
+use spherojam_io::checkpoint::{self, Checkpoint};
+use spherojam_io::gsd::Trajectory;
+use spherojam_io::per_particle::{CONTACTS, CONTACTS_HEADER, PerParticle};
+use spherojam_io::xyz;
 use std::fs::{File, OpenOptions};
 use std::io::{BufWriter, IsTerminal, Write};
 use std::path::{Path, PathBuf};
@@ -41,7 +41,7 @@ const OURS: [&str; 8] = [
     SUMMARY,
     checkpoint::LATEST,
     checkpoint::PREVIOUS,
-    crate::gsd::FILE,
+    spherojam_io::gsd::FILE,
     CONTACTS,
 ];
 
@@ -405,7 +405,7 @@ fn execute(
     let config_toml = toml::to_string(&res.config).expect("config serialises");
     let ts_path: PathBuf = dir.join(TIMESERIES);
     let sn_path: PathBuf = dir.join(SNAPSHOTS);
-    let gsd_path: PathBuf = dir.join(crate::gsd::FILE);
+    let gsd_path: PathBuf = dir.join(spherojam_io::gsd::FILE);
     let mut traj: Option<Trajectory> = None;
     let ct_path: PathBuf = dir.join(CONTACTS);
     let mut contacts: Option<BufWriter<File>> = None;
@@ -660,7 +660,7 @@ fn write_summary(res: &Resolved, dir: &Path) -> Result<(), CliError> {
     let fit = (res.protocol == Protocol::Relax).then_some((c.fit_p_min, c.fit_p_max));
     let summary = summarize(&table, res.protocol.name(), c.transient.unwrap_or(0.0), fit);
     let text = serde_json::to_string_pretty(&summary).expect("summary serialises") + "\n";
-    checkpoint::write_atomic(dir, SUMMARY, text.as_bytes())
+    Ok(checkpoint::write_atomic(dir, SUMMARY, text.as_bytes())?)
 }
 
 fn write_row(w: &mut impl Write, s: &Sample) -> std::io::Result<()> {

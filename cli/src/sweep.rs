@@ -371,7 +371,7 @@ impl Sweep {
         }
         std::fs::create_dir_all(&self.dir)
             .map_err(|source| CliError::Write { path: self.dir.clone(), source })?;
-        crate::checkpoint::write_atomic(&self.dir, "manifest.csv", out.as_bytes())
+        Ok(spherojam_io::checkpoint::write_atomic(&self.dir, "manifest.csv", out.as_bytes())?)
     }
 }
 

@@ -22,9 +22,9 @@
 //!   a foreign extended XYZ file with its columns in any order and without velocities (then
 //!   on the affine flow), and refuses files that do not fit (exit 2, one line, no files).
 
-use spherojam_cli::checkpoint;
 use spherojam_cli::config::{RunConfig, parse_config};
-use spherojam_cli::xyz;
+use spherojam_io::checkpoint;
+use spherojam_io::xyz;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;

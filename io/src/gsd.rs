@@ -21,7 +21,7 @@
 //! rebuilt exactly from the file ([`Trajectory::resume`]), and a resumed run writes the same
 //! bytes as an uninterrupted one.
 
-use crate::error::CliError;
+use crate::error::IoError;
 use crate::per_particle::PerParticle;
 use crate::xyz::species_name;
 use spherojam_core::Vec3;
@@ -254,9 +254,9 @@ impl Trajectory {
     /// Creates (or replaces) an empty trajectory; with `per_particle` its frames will carry
     /// the per-particle chunks (readers list the chunks of the name list, so it holds only the
     /// names a frame writes).
-    pub fn create(path: &Path, per_particle: bool) -> Result<Self, CliError> {
+    pub fn create(path: &Path, per_particle: bool) -> Result<Self, IoError> {
         let file =
-            File::create(path).map_err(|source| CliError::Write { path: path.into(), source })?;
+            File::create(path).map_err(|source| IoError::Write { path: path.into(), source })?;
         let mut t = Trajectory {
             path: path.into(),
             file,
@@ -285,8 +285,8 @@ impl Trajectory {
         sys: &System,
         state: &State,
         per_particle: bool,
-    ) -> Result<Self, CliError> {
-        let rerr = |source| CliError::Read { path: path.into(), source };
+    ) -> Result<Self, IoError> {
+        let rerr = |source| IoError::Read { path: path.into(), source };
         let mut file = OpenOptions::new().read(true).write(true).open(path).map_err(rerr)?;
         let have = file.metadata().map_err(rerr)?.len();
         let extra = per_particle.then(|| PerParticle {
@@ -297,7 +297,7 @@ impl Trajectory {
         });
         let proto = frame(sys, state, 0, 0.0, extra.as_ref());
         let bad = || {
-            CliError::Input(format!(
+            IoError::Format(format!(
                 "{} does not fit its checkpoint ({have} bytes, frames to {data_end}): the output was changed; rerun with --force",
                 path.display()
             ))
@@ -345,7 +345,7 @@ impl Trajectory {
         step: u64,
         time: f64,
         extra: Option<&PerParticle>,
-    ) -> Result<(), CliError> {
+    ) -> Result<(), IoError> {
         let chunks = frame(sys, state, step, time, extra);
         let mut bytes = Vec::with_capacity(chunks.iter().map(|c| c.bytes.len()).sum());
         for (id, c) in chunks.iter().enumerate() {
@@ -373,20 +373,20 @@ impl Trajectory {
     }
 
     /// Flushes to the disk (before a checkpoint records [`Trajectory::data_end`]).
-    pub fn sync(&self) -> Result<(), CliError> {
-        self.file.sync_data().map_err(|source| CliError::Write { path: self.path.clone(), source })
+    pub fn sync(&self) -> Result<(), IoError> {
+        self.file.sync_data().map_err(|source| IoError::Write { path: self.path.clone(), source })
     }
 
-    fn write_at(&mut self, at: u64, bytes: &[u8]) -> Result<(), CliError> {
-        let werr = |source| CliError::Write { path: self.path.clone(), source };
+    fn write_at(&mut self, at: u64, bytes: &[u8]) -> Result<(), IoError> {
+        let werr = |source| IoError::Write { path: self.path.clone(), source };
         self.file.seek(SeekFrom::Start(at)).map_err(werr)?;
         self.file
             .write_all(bytes)
-            .map_err(|source| CliError::Write { path: self.path.clone(), source })
+            .map_err(|source| IoError::Write { path: self.path.clone(), source })
     }
 
     /// Writes the index after the chunks, cuts anything beyond it, then the header.
-    fn finish(&mut self) -> Result<(), CliError> {
+    fn finish(&mut self) -> Result<(), IoError> {
         let allocated = (self.entries.len() as u64 + 1).next_power_of_two().max(128);
         let mut index = Vec::with_capacity(32 * allocated as usize);
         for e in &self.entries {
@@ -404,7 +404,7 @@ impl Trajectory {
         let end = self.data_end + index.len() as u64;
         self.file
             .set_len(end)
-            .map_err(|source| CliError::Write { path: self.path.clone(), source })?;
+            .map_err(|source| IoError::Write { path: self.path.clone(), source })?;
         let mut h = Vec::with_capacity(HEADER as usize);
         for x in [MAGIC, self.data_end, allocated, HEADER, NAMELIST / 64] {
             h.extend_from_slice(&x.to_le_bytes());

@@ -9,7 +9,7 @@
 //! part of the state), and the lengths of the GSD trajectory's frames and of `contacts.csv`
 //! (version 3; version 2 files are read with none).
 
-use crate::error::CliError;
+use crate::error::IoError;
 use spherojam_core::force::{ForceOutput, ForceTotals};
 use spherojam_core::neighbor::{ListState, PairEntry};
 use spherojam_core::simulation::Snapshot;
@@ -50,7 +50,7 @@ impl Checkpoint {
     /// Checks that the snapshot fits a system of `n` particles of `species` species (a
     /// checkpoint with a valid checksum may still be another run's, or crafted): every index
     /// in range, every per-particle array of length `n`. `dir` names the run in the error.
-    pub fn check_fits(&self, n: usize, species: usize, dir: &Path) -> Result<(), CliError> {
+    pub fn check_fits(&self, n: usize, species: usize, dir: &Path) -> Result<(), IoError> {
         let s = &self.snap;
         let st = &s.state;
         let why = if st.pos.len() != n {
@@ -75,7 +75,7 @@ impl Checkpoint {
         };
         match why {
             None => Ok(()),
-            Some(w) => Err(CliError::Input(format!(
+            Some(w) => Err(IoError::Format(format!(
                 "the checkpoint in {} does not fit its run.toml ({w}): rerun with --force",
                 dir.display()
             ))),
@@ -194,9 +194,9 @@ pub fn encode(c: &Checkpoint) -> Vec<u8> {
 }
 
 /// Decodes a checkpoint; `what` names the file in errors.
-pub fn decode(data: &[u8], what: &Path) -> Result<Checkpoint, CliError> {
+pub fn decode(data: &[u8], what: &Path) -> Result<Checkpoint, IoError> {
     let bad = |why: &str| {
-        CliError::Input(format!(
+        IoError::Format(format!(
             "checkpoint {} is corrupt or truncated ({why}); resume from a copy of {PREVIOUS} or rerun with --force",
             what.display()
         ))
@@ -206,7 +206,7 @@ pub fn decode(data: &[u8], what: &Path) -> Result<Checkpoint, CliError> {
     }
     let version = u32::from_le_bytes(data[8..12].try_into().unwrap());
     if !(2..=VERSION).contains(&version) {
-        return Err(CliError::Input(format!(
+        return Err(IoError::Format(format!(
             "checkpoint {} has format version {version}; this spherojam reads version {VERSION}",
             what.display()
         )));
@@ -321,14 +321,14 @@ pub fn decode(data: &[u8], what: &Path) -> Result<Checkpoint, CliError> {
 }
 
 /// Writes `bytes` to `dir/name` atomically: a temporary file, flushed and synced, then renamed.
-pub fn write_atomic(dir: &Path, name: &str, bytes: &[u8]) -> Result<(), CliError> {
+pub fn write_atomic(dir: &Path, name: &str, bytes: &[u8]) -> Result<(), IoError> {
     // A name of this process and call, so that writers of one file in several processes
     // (the manifest of concurrent sweeps) never share a temporary file.
     static CALLS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
     let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let tmp = dir.join(format!(".{name}.{}.{call}.tmp", std::process::id()));
     let dest = dir.join(name);
-    let werr = |source| CliError::Write { path: dest.clone(), source };
+    let werr = |source| IoError::Write { path: dest.clone(), source };
     let mut f = std::fs::File::create(&tmp).map_err(werr)?;
     f.write_all(bytes).map_err(werr)?;
     f.sync_all().map_err(werr)?;
@@ -337,23 +337,23 @@ pub fn write_atomic(dir: &Path, name: &str, bytes: &[u8]) -> Result<(), CliError
 }
 
 /// Saves a checkpoint, keeping the previous one as [`PREVIOUS`].
-pub fn save(dir: &Path, c: &Checkpoint) -> Result<(), CliError> {
+pub fn save(dir: &Path, c: &Checkpoint) -> Result<(), IoError> {
     let latest = dir.join(LATEST);
     if latest.exists() {
         std::fs::rename(&latest, dir.join(PREVIOUS))
-            .map_err(|source| CliError::Write { path: latest.clone(), source })?;
+            .map_err(|source| IoError::Write { path: latest.clone(), source })?;
     }
     write_atomic(dir, LATEST, &encode(c))
 }
 
 /// Loads the newest checkpoint of a run directory.
-pub fn load(dir: &Path) -> Result<Checkpoint, CliError> {
+pub fn load(dir: &Path) -> Result<Checkpoint, IoError> {
     let path: PathBuf = dir.join(LATEST);
     let prev = dir.join(PREVIOUS);
     // A kill between the two renames of `save` leaves only the previous one.
     let path = if !path.exists() && prev.exists() { prev } else { path };
     let data =
-        std::fs::read(&path).map_err(|source| CliError::Read { path: path.clone(), source })?;
+        std::fs::read(&path).map_err(|source| IoError::Read { path: path.clone(), source })?;
     decode(&data, &path)
 }
 
