@@ -12,70 +12,9 @@ use spherojam_analysis::fit::{
     CollapseFit, CollapseOptions, Estimate, FitStats, MappingOptions, MappingPoint, Param, Point,
     RelaxationOptions, Window, collapse, mapping, relaxation,
 };
+use spherojam_io::table::{LastLine, TIMESERIES, Table, TimeSeries};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-
-/// A CSV table with a header, read as text.
-#[derive(Debug)]
-pub struct CsvTable {
-    path: PathBuf,
-    names: Vec<String>,
-    rows: Vec<Vec<String>>,
-}
-
-impl CsvTable {
-    /// Reads a table written by `spherojam collect`.
-    pub fn read(path: &Path) -> Result<Self, CliError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| CliError::Read { path: path.to_path_buf(), source })?;
-        let mut lines = text.lines();
-        let names: Vec<String> = lines
-            .next()
-            .ok_or_else(|| CliError::Input(format!("{}: empty table", path.display())))?
-            .split(',')
-            .map(|s| s.trim().to_string())
-            .collect();
-        let mut rows = Vec::new();
-        for (k, l) in lines.enumerate() {
-            if l.trim().is_empty() {
-                continue;
-            }
-            let r: Vec<String> = l.split(',').map(|s| s.trim().to_string()).collect();
-            if r.len() != names.len() {
-                return Err(CliError::Input(format!(
-                    "{}: line {} has {} fields, the header {}",
-                    path.display(),
-                    k + 2,
-                    r.len(),
-                    names.len()
-                )));
-            }
-            rows.push(r);
-        }
-        Ok(CsvTable { path: path.to_path_buf(), names, rows })
-    }
-
-    fn col(&self, name: &str) -> Result<usize, CliError> {
-        self.names.iter().position(|n| n == name).ok_or_else(|| {
-            CliError::Input(format!(
-                "{}: no column `{name}` (is it a table from `spherojam collect`?)",
-                self.path.display()
-            ))
-        })
-    }
-
-    /// A numeric column (NaN for unparsable entries such as `NaN`).
-    pub fn num(&self, name: &str) -> Result<Vec<f64>, CliError> {
-        let c = self.col(name)?;
-        Ok(self.rows.iter().map(|r| r[c].parse::<f64>().unwrap_or(f64::NAN)).collect())
-    }
-
-    /// A text column.
-    pub fn text(&self, name: &str) -> Result<Vec<String>, CliError> {
-        let c = self.col(name)?;
-        Ok(self.rows.iter().map(|r| r[c].clone()).collect())
-    }
-}
 
 /// Options shared by the fit commands.
 #[derive(Debug, clap::Args)]
@@ -143,7 +82,7 @@ impl FitArgs {
     }
 
     /// Rows of the table kept by `--alpha` (and a check that one aspect ratio remains).
-    fn rows(&self, t: &CsvTable) -> Result<Vec<usize>, CliError> {
+    fn rows(&self, t: &Table) -> Result<Vec<usize>, CliError> {
         // A bad plot path is refused before anything (the JSON included) is written.
         if let Some(p) = &self.plot {
             crate::plot::format_of(p)?;
@@ -258,7 +197,7 @@ pub fn run_collapse(a: &CollapseArgs) -> Result<(), CliError> {
     if a.order > 12 {
         return Err(CliError::Input(format!("--order must be in [0, 12], got {}", a.order)));
     }
-    let t = CsvTable::read(&a.fit.table)?;
+    let t = Table::read(&a.fit.table, LastLine::Strict)?;
     let rows = a.fit.rows(&t)?;
     let (phi, g, y, ye) = (
         t.num("phi")?,
@@ -372,7 +311,7 @@ pub struct MappingArgs {
 
 /// Runs `spherojam mapping`.
 pub fn run_mapping(a: &MappingArgs) -> Result<(), CliError> {
-    let t = CsvTable::read(&a.fit.table)?;
+    let t = Table::read(&a.fit.table, LastLine::Strict)?;
     let rows = a.fit.rows(&t)?;
     let (phi, g, e, y, ye) = (
         t.num("phi")?,
@@ -474,7 +413,7 @@ pub fn run_relaxation(a: &RelaxationArgs) -> Result<(), CliError> {
     if let Some(p) = &a.plot_decays {
         crate::plot::format_of(p)?;
     }
-    let t = CsvTable::read(&a.fit.table)?;
+    let t = Table::read(&a.fit.table, LastLine::Strict)?;
     let rows = a.fit.rows(&t)?;
     let proto = t.text("protocol")?;
     let rows: Vec<usize> = rows.into_iter().filter(|&r| proto[r] == "relax").collect();
@@ -567,8 +506,7 @@ pub fn run_relaxation(a: &RelaxationArgs) -> Result<(), CliError> {
         let dirs = t.text("dir")?;
         let mut series = Vec::new();
         for &r in &rows {
-            let ts =
-                crate::summary::Table::read(&Path::new(&dirs[r]).join(crate::run::TIMESERIES))?;
+            let ts = TimeSeries::read(&Path::new(dirs[r]).join(TIMESERIES), LastLine::Strict)?;
             let all: Vec<usize> = (0..ts.len()).collect();
             let (time, rate, pr) =
                 (ts.column("time", &all), ts.column("shear_rate", &all), ts.column("p", &all));
@@ -619,49 +557,33 @@ pub struct PlotTableArgs {
 /// Runs `spherojam plot-table`: one colour per shear rate (or per aspect ratio when the table
 /// holds one shear rate).
 pub fn run_plot_table(a: &PlotTableArgs) -> Result<(), CliError> {
-    let t = CsvTable::read(&a.table)?;
-    let t = match a.alpha {
-        Some(al) => {
-            let c = t.col("alpha")?;
-            let rows: Vec<Vec<String>> = t
-                .rows
-                .iter()
-                .filter(|r| r[c].parse::<f64>().is_ok_and(|x| (x - al).abs() < 1e-9))
-                .cloned()
-                .collect();
-            if rows.is_empty() {
-                return Err(CliError::Input(format!(
-                    "no rows with alpha = {al} in {}",
-                    a.table.display()
-                )));
-            }
-            CsvTable { rows, ..t }
+    let mut t = Table::read(&a.table, LastLine::Strict)?;
+    if let Some(al) = a.alpha {
+        t.retain(t.index("alpha")?, |x| x.parse::<f64>().is_ok_and(|x| (x - al).abs() < 1e-9));
+        if t.is_empty() {
+            return Err(CliError::Input(format!(
+                "no rows with alpha = {al} in {}",
+                a.table.display()
+            )));
         }
-        None => t,
-    };
+    }
     // Orientation plots four quantities: one shear rate (the lowest unless --shear-rate), so
     // that each quantity keeps one colour.
-    let t = if a.kind == "orientation" {
-        let c = t.col("shear_rate")?;
-        let mut rates: Vec<f64> = t.rows.iter().filter_map(|r| r[c].parse::<f64>().ok()).collect();
+    if a.kind == "orientation" {
+        let mut rates: Vec<f64> =
+            t.num("shear_rate")?.into_iter().filter(|x| !x.is_nan()).collect();
         rates.sort_by(f64::total_cmp);
         let want = a.shear_rate.or(rates.first().copied()).unwrap_or(0.0);
-        let rows: Vec<Vec<String>> = t
-            .rows
-            .iter()
-            .filter(|r| r[c].parse::<f64>().is_ok_and(|x| (x - want).abs() <= 1e-12 * want.abs()))
-            .cloned()
-            .collect();
-        if rows.is_empty() {
+        t.retain(t.index("shear_rate")?, |x| {
+            x.parse::<f64>().is_ok_and(|x| (x - want).abs() <= 1e-12 * want.abs())
+        });
+        if t.is_empty() {
             return Err(CliError::Input(format!(
                 "no rows with shear_rate = {want} in {}",
                 a.table.display()
             )));
         }
-        CsvTable { rows, ..t }
-    } else {
-        t
-    };
+    }
     let (phi, g, alpha) = (t.num("phi")?, t.num("shear_rate")?, t.num("alpha")?);
     let mut rates = g.clone();
     rates.sort_by(f64::total_cmp);

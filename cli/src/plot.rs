@@ -10,9 +10,9 @@
 //! `10ⁿ`, `2×10ⁿ`, ...: that gives readable ticks for any span, including less than a decade.
 
 use crate::error::CliError;
-use crate::run::TIMESERIES;
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use spherojam_io::table::{LastLine, TIMESERIES, TimeSeries};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -695,64 +695,6 @@ pub struct PlotArgs {
     pub output: Option<PathBuf>,
 }
 
-/// A time series read for plotting: column names, units and rows.
-struct Columns {
-    names: Vec<String>,
-    units: Vec<String>,
-    rows: Vec<Vec<f64>>,
-}
-
-/// Reads `timeseries.csv` (header `name [unit],...`). A malformed last line (a run still
-/// writing) is left out; a malformed line elsewhere is an error.
-fn read_columns(path: &Path) -> Result<Columns, CliError> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|source| CliError::Read { path: path.to_path_buf(), source })?;
-    let mut lines = text.lines();
-    let header = lines
-        .next()
-        .filter(|h| !h.trim().is_empty())
-        .ok_or_else(|| CliError::Input(format!("{}: empty file, no header", path.display())))?;
-    let (mut names, mut units) = (Vec::new(), Vec::new());
-    for h in header.split(',') {
-        let h = h.trim();
-        match h.split_once(" [") {
-            Some((n, u)) => {
-                names.push(n.trim().to_string());
-                units.push(u.trim_end_matches(']').trim().to_string());
-            }
-            None => {
-                names.push(h.to_string());
-                units.push(String::new());
-            }
-        }
-    }
-    let body: Vec<&str> = lines.filter(|l| !l.trim().is_empty()).collect();
-    let mut rows = Vec::with_capacity(body.len());
-    for (k, line) in body.iter().enumerate() {
-        let row: Result<Vec<f64>, String> = line
-            .split(',')
-            .map(|x| x.trim().parse::<f64>().map_err(|e| format!("`{x}`: {e}")))
-            .collect();
-        let bad = match row {
-            Ok(r) if r.len() == names.len() => {
-                rows.push(r);
-                continue;
-            }
-            Ok(r) => format!("{} columns, the header {}", r.len(), names.len()),
-            Err(e) => e,
-        };
-        if k + 1 == body.len() && k > 0 {
-            break; // a partly written last line
-        }
-        return Err(CliError::Input(format!(
-            "{}: line {}: {bad} (corrupt time series)",
-            path.display(),
-            k + 2
-        )));
-    }
-    Ok(Columns { names, units, rows })
-}
-
 fn axis_label(name: &str, unit: &str) -> String {
     if unit.is_empty() || unit == "1" { name.to_string() } else { format!("{name} [{unit}]") }
 }
@@ -771,7 +713,8 @@ pub fn run(args: &PlotArgs) -> Result<(), CliError> {
     };
     format_of(&out)?;
     let csv = args.run_dir.join(TIMESERIES);
-    let table = read_columns(&csv)?;
+    // A malformed last line (a run still writing) is left out.
+    let table = TimeSeries::read(&csv, LastLine::MayBePartial)?;
     let find = |name: &str| {
         table.names.iter().position(|n| n == name).ok_or_else(|| {
             CliError::Input(format!(

@@ -9,17 +9,17 @@
 
 use crate::config::{CheckpointEvery, Protocol, Resolved, RunArgs, RunConfig, parse_config};
 use crate::error::CliError;
-use crate::summary::{Table, summarize};
+use crate::summary::summarize;
 use indicatif::{ProgressBar, ProgressStyle};
 use spherojam_backends::BackendKind;
 use spherojam_core::force::{SerialBackend, System};
 use spherojam_core::neighbor::NeighborList;
-use spherojam_core::observe::Sample;
 use spherojam_core::setup::sheared_mixture;
 use spherojam_core::simulation::Simulation;
 use spherojam_io::checkpoint::{self, Checkpoint};
 use spherojam_io::gsd::Trajectory;
 use spherojam_io::per_particle::{CONTACTS, CONTACTS_HEADER, PerParticle};
+use spherojam_io::table::{LastLine, TIMESERIES, TimeSeries};
 use spherojam_io::xyz;
 use std::fs::{File, OpenOptions};
 use std::io::{BufWriter, IsTerminal, Write};
@@ -29,7 +29,6 @@ use std::time::Instant;
 /// Files of a run directory.
 pub const RUN_TOML: &str = "run.toml";
 /// Time series.
-pub const TIMESERIES: &str = "timeseries.csv";
 /// Snapshots.
 pub const SNAPSHOTS: &str = "snapshots.xyz";
 /// Summary.
@@ -457,9 +456,7 @@ fn execute(
             std::fs::write(dir.join(RUN_TOML), run_toml(res, backend))
                 .map_err(werr(&dir.join(RUN_TOML)))?;
             let mut ts = BufWriter::new(File::create(&ts_path).map_err(werr(&ts_path))?);
-            let header: Vec<String> =
-                Sample::COLUMNS.iter().map(|(n, u)| format!("{n} [{u}]")).collect();
-            writeln!(ts, "{}", header.join(",")).map_err(werr(&ts_path))?;
+            TimeSeries::write_header(&mut ts).map_err(werr(&ts_path))?;
             let sn = BufWriter::new(File::create(&sn_path).map_err(werr(&sn_path))?);
             if c.gsd {
                 traj = Some(Trajectory::create(&gsd_path, c.per_particle)?);
@@ -532,7 +529,7 @@ fn execute(
         }
         if step % c.sample_every == 0 || stop {
             let s = sim.sample();
-            write_row(&mut ts, &s).map_err(werr(&ts_path))?;
+            TimeSeries::write_row(&mut ts, &s).map_err(werr(&ts_path))?;
             progress.update(step, s.strain, s.p());
             if relax && step > shear_steps && (s.p() < c.relax_p_stop || !s.p().is_finite()) {
                 stop = true;
@@ -656,14 +653,9 @@ pub fn choose_backend(
 
 fn write_summary(res: &Resolved, dir: &Path) -> Result<(), CliError> {
     let c = &res.config;
-    let table = Table::read(&dir.join(TIMESERIES))?;
+    let table = TimeSeries::read(&dir.join(TIMESERIES), LastLine::Strict)?;
     let fit = (res.protocol == Protocol::Relax).then_some((c.fit_p_min, c.fit_p_max));
     let summary = summarize(&table, res.protocol.name(), c.transient.unwrap_or(0.0), fit);
     let text = serde_json::to_string_pretty(&summary).expect("summary serialises") + "\n";
     Ok(checkpoint::write_atomic(dir, SUMMARY, text.as_bytes())?)
-}
-
-fn write_row(w: &mut impl Write, s: &Sample) -> std::io::Result<()> {
-    let row: Vec<String> = s.values().iter().map(|v| format!("{v:e}")).collect();
-    writeln!(w, "{}", row.join(","))
 }

@@ -4,90 +4,11 @@
 //! a fit of `ln p` against time (with the decades of `p` it spans and its `R^2`, to judge how
 //! exponential the decay was) and `tau_diss = 2 E / (sigma gamma_dot)` from the sheared part.
 
-use crate::error::CliError;
 use serde_json::{Map, Value, json};
 use spherojam_analysis::{BlockEstimate, block_average, line_fit};
 use spherojam_core::Mat3;
 use spherojam_core::observe::largest_eigen;
-use std::path::Path;
-
-/// The columns of a time series, by name.
-#[derive(Debug)]
-pub struct Table {
-    names: Vec<String>,
-    rows: Vec<Vec<f64>>,
-}
-
-impl Table {
-    /// Parses `timeseries.csv` (header `name [unit],...`).
-    pub fn read(path: &Path) -> Result<Table, CliError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| CliError::Read { path: path.to_path_buf(), source })?;
-        let mut lines = text.lines();
-        let header = lines
-            .next()
-            .ok_or_else(|| CliError::Input(format!("{}: empty file", path.display())))?;
-        let names: Vec<String> =
-            header.split(',').map(|h| h.split(" [").next().unwrap_or(h).to_string()).collect();
-        // Every column the engine writes must be there (the lookups below rely on it).
-        if let Some((missing, _)) = spherojam_core::observe::Sample::COLUMNS
-            .iter()
-            .find(|(n, _)| !names.iter().any(|h| h == n))
-        {
-            return Err(CliError::Input(format!(
-                "{}: not a spherojam time series (no column `{missing}`); point to a run directory's timeseries.csv",
-                path.display()
-            )));
-        }
-        let mut rows = Vec::new();
-        for (k, line) in lines.enumerate() {
-            let row: Vec<f64> =
-                line.split(',').map(|x| x.parse::<f64>()).collect::<Result<_, _>>().map_err(
-                    |e| {
-                        CliError::Input(format!(
-                            "{}: line {}: {e} (corrupt time series)",
-                            path.display(),
-                            k + 2
-                        ))
-                    },
-                )?;
-            if row.len() != names.len() {
-                return Err(CliError::Input(format!(
-                    "{}: line {} has {} columns, the header {} (corrupt time series)",
-                    path.display(),
-                    k + 2,
-                    row.len(),
-                    names.len()
-                )));
-            }
-            rows.push(row);
-        }
-        Ok(Table { names, rows })
-    }
-
-    fn col(&self, name: &str) -> usize {
-        self.names
-            .iter()
-            .position(|n| n == name)
-            .expect("Table::read checked every column the engine writes")
-    }
-
-    /// A column restricted to the selected rows.
-    pub fn column(&self, name: &str, rows: &[usize]) -> Vec<f64> {
-        let c = self.col(name);
-        rows.iter().map(|&r| self.rows[r][c]).collect()
-    }
-
-    /// Number of rows.
-    pub fn len(&self) -> usize {
-        self.rows.len()
-    }
-
-    /// Whether there are no rows.
-    pub fn is_empty(&self) -> bool {
-        self.rows.is_empty()
-    }
-}
+use spherojam_io::table::TimeSeries;
 
 fn est_json(e: &BlockEstimate) -> Value {
     json!({"mean": e.mean, "error": e.error, "block_size": e.block_size, "blocks": e.blocks})
@@ -105,7 +26,12 @@ fn ratio(a: &[f64], b: &[f64]) -> BlockEstimate {
 
 /// Computes the summary. `transient`: strain skipped from the first row's (a run started from a
 /// sheared state begins at its strain); relax fit window `(p_min, p_max)`.
-pub fn summarize(table: &Table, protocol: &str, transient: f64, fit: Option<(f64, f64)>) -> Value {
+pub fn summarize(
+    table: &TimeSeries,
+    protocol: &str,
+    transient: f64,
+    fit: Option<(f64, f64)>,
+) -> Value {
     let rate_col = table.column("shear_rate", &(0..table.len()).collect::<Vec<_>>());
     let strain_col = table.column("strain", &(0..table.len()).collect::<Vec<_>>());
     let s0 = strain_col.first().copied().unwrap_or(0.0);

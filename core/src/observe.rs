@@ -26,7 +26,7 @@ use alloc::vec::Vec;
 pub const RATTLER_MIN_CONTACTS: u32 = 4;
 
 /// The observables of one state.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Sample {
     /// Time.
     pub time: Real,
