@@ -84,6 +84,28 @@ def main():
             out.append(f"| {r['phi']:g} | {r['shear_rate']:g} | {int(r['seed'])} | {r['z']:.3f} | "
                        f"{r['B_p']:.3g} ± {r['B_p_err']:.2g} | {r['eta_p']:.3g} ± {r['eta_p_err']:.2g} | {r['p_el_over_p']:.3f} |")
         out.append("")
+    # Eight seeds at the seed's rate: B_p at 0.52 and eta_p at 0.60 per convention.
+    sets = [("volume axes", ["bagnold-volume.csv", "seeds-volume.csv"]),
+            ("long axes, small mass 1/alpha^2", ["bagnold-long.csv", "seeds-long.csv"]),
+            ("long axes, small mass 1", ["long-mass1.csv"])]
+    ref = {"B_p": (12.5, 1.5), "eta_p": (1.025, 0.065)}
+    lines = []
+    for label, files in sets:
+        rs = [r for f in files if os.path.exists(os.path.join(d, f)) for r in rows(os.path.join(d, f))
+              if abs(r["shear_rate"] - 5e-5) < 1e-12]
+        for phi, q in ((0.52, "B_p"), (0.60, "eta_p")):
+            v = sorted(r[q] for r in rs if abs(r["phi"] - phi) < 1e-9)
+            if len(v) < 2:
+                continue
+            m = sum(v) / len(v)
+            sem = math.sqrt(sum((x - m) ** 2 for x in v) / (len(v) - 1) / len(v))
+            e, ee = ref[q]
+            lines.append(f"| {label} | {q} at {phi} | {len(v)} | {m:.3g} ± {sem:.2g} | {v[len(v) // 2]:.3g} | "
+                         f"{e} ± {ee} | {abs(m - e) / math.hypot(sem, ee):.1f} |")
+    if lines:
+        out += ["### alpha = 1.3 at gamma_dot = 5e-5, all seeds: mean (standard error over seeds) against the seed", "",
+                "| convention | quantity | seeds | mean | median | seed | distance |",
+                "| --- | --- | --- | --- | --- | --- | --- |"] + lines + [""]
     print("\n".join(out))
 
 
