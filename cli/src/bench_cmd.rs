@@ -105,10 +105,10 @@ pub fn run(a: &BenchArgs) -> Result<(), CliError> {
                 })
             })
             .collect::<Result<_, _>>()?;
-    if ns.iter().any(|&n| !(64..=crate::config::MAX_PARTICLES).contains(&n)) {
+    if ns.iter().any(|&n| !(64..=crate::params::MAX_PARTICLES).contains(&n)) {
         return Err(CliError::Input(format!(
             "--n values must be in [64, {}] (smaller boxes cannot hold the list cutoff)",
-            crate::config::MAX_PARTICLES
+            crate::params::MAX_PARTICLES
         )));
     }
     let kinds: Vec<BackendKind> = if a.backend == "all" {

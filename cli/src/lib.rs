@@ -8,6 +8,7 @@ pub mod contact_cmd;
 pub mod error;
 pub mod fit_cmd;
 pub mod init;
+pub mod params;
 pub mod plot;
 pub mod run;
 pub mod summary;

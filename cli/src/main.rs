@@ -2,10 +2,10 @@
 //! only parses arguments, reads and writes files and reports errors.
 
 use spherojam_cli::{
-    bench_cmd, collect, config, contact_cmd, error, fit_cmd, plot, run, sweep, validate,
+    bench_cmd, collect, config, contact_cmd, error, fit_cmd, params, plot, run, sweep, validate,
 };
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use std::process::ExitCode;
 
 /// Simulations of sheared soft frictionless spheroids near jamming.
@@ -58,7 +58,8 @@ struct ConfigArgs {
 }
 
 fn main() -> ExitCode {
-    let cli = match Cli::try_parse() {
+    let matches = params::document(Cli::command()).try_get_matches();
+    let cli = match matches.and_then(|m| Cli::from_arg_matches(&m)) {
         Ok(c) => c,
         Err(e) => {
             use clap::error::ErrorKind;
@@ -110,7 +111,7 @@ fn main() -> ExitCode {
         Command::Plot(args) => plot::run(&args),
         Command::Config(args) => {
             if args.print_default {
-                print!("{}", config::default_toml());
+                print!("{}", params::default_toml());
                 Ok(())
             } else {
                 Err(error::CliError::Input("spherojam config: use --print-default".into()))

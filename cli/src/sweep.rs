@@ -261,7 +261,7 @@ impl Sweep {
         let rates = axis("shear_rate", base.shear_rate)?;
         let seeds = axis("seed", base.seed as f64)?;
         for (k, vals, max) in
-            [("n", &ns, crate::config::MAX_PARTICLES as f64), ("seed", &seeds, 2f64.powi(53))]
+            [("n", &ns, crate::params::MAX_PARTICLES as f64), ("seed", &seeds, 2f64.powi(53))]
         {
             if vals.iter().any(|x| x.fract() != 0.0 || *x < 0.0 || *x > max) {
                 return Err(CliError::Input(format!(

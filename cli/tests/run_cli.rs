@@ -614,7 +614,7 @@ fn the_seed_phi_convention_scales_oblate_packing_fractions() {
     assert_eq!(p1, p2);
     refused(
         bin().args(["shear", "--phi-convention", "long"]).arg("--out").arg(root.join("bad")),
-        "phi_convention must be volume or seed",
+        "phi_convention must be `volume` or `seed`",
     );
     // axes = long: the long semi-axis is R and the small mass 1, as with these explicit axes.
     let toml = root.join("explicit.toml");
@@ -631,7 +631,7 @@ fn the_seed_phi_convention_scales_oblate_packing_fractions() {
     assert!((small.parse::<f64>().unwrap() - 1.0).abs() < 1e-12, "small mass {small}");
     refused(
         bin().args(["shear", "--axes", "short"]).arg("--out").arg(root.join("bad")),
-        "axes must be volume or long",
+        "axes must be `volume` or `long`",
     );
 }
 
@@ -868,7 +868,7 @@ const BAD: &[(&[&str], &str)] = &[
     (&["--phi", "nan"], "phi must be in (0, 1)"),
     (&["--alpha", "0"], "alpha must be in [0.1, 10]"),
     (&["--alpha", "20"], "alpha must be in [0.1, 10]"),
-    (&["--size-ratio", "0.5"], "size_ratio must be in [1, 10]"),
+    (&["--size-ratio", "0.5"], "size_ratio must be finite and >= 1"),
     (&["--big-fraction", "1.5"], "big_fraction must be in [0, 1]"),
     (&["--ke", "0"], "ke must be finite and > 0"),
     (&["--kd=-1"], "kd must be finite and >= 0"),
@@ -881,7 +881,7 @@ const BAD: &[(&[&str], &str)] = &[
     (&["--dt", "0"], "dt must be finite and > 0"),
     (&["--dt", "0.5"], "is unstable"),
     (&["--transient", "5"], "transient must be in [0, 0.2)"),
-    (&["--sample-every", "0"], "sample_every must be >= 1"),
+    (&["--sample-every", "0"], "sample_every must be an integer >= 1"),
     (&["--checkpoint-every", "soon"], "checkpoint_every must be"),
     (&["--checkpoint-every=-3m"], "checkpoint_every must be"),
     (&["--backend", "gpu"], "backend must be one of"),

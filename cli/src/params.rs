@@ -1,0 +1,410 @@
+//! The table of run parameters: for each TOML key of [`RunConfig`] its section, unit, valid
+//! range and doc. The defaults are those of `RunConfig::default()` (the one place a default is
+//! written); from the two come the help of the `shear`/`relax` flags ([`document`]), the
+//! range checks and their messages ([`check`], [`range_err`]), the conflicts of `--resume`,
+//! and `spherojam config --print-default` ([`default_toml`]). A flag is the key with dashes.
+
+use crate::config::{DEFAULT_STRAIN, RunConfig};
+use crate::error::CliError;
+
+/// The values a parameter may take.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Range {
+    /// Finite and in `(lo, hi)`.
+    Open(f64, f64),
+    /// In `[lo, hi]`.
+    Closed(f64, f64),
+    /// Finite and in `(lo, hi]`.
+    OpenClosed(f64, f64),
+    /// Finite and `> 0`.
+    Positive,
+    /// Finite and `>= 0`.
+    NonNegative,
+    /// Finite and `>= x`.
+    AtLeast(f64),
+    /// An integer in `[lo, hi]`.
+    Int(u64, u64),
+    /// One of these words.
+    Choice(&'static [&'static str]),
+    /// A form described in words and checked where it is parsed.
+    Form(&'static str),
+}
+
+impl Range {
+    /// Whether the number `v` is in range (always true for `Choice` and `Form`).
+    pub fn contains(self, v: f64) -> bool {
+        match self {
+            Range::Open(lo, hi) => v.is_finite() && v > lo && v < hi,
+            Range::Closed(lo, hi) => v >= lo && v <= hi,
+            Range::OpenClosed(lo, hi) => v.is_finite() && v > lo && v <= hi,
+            Range::Positive => v.is_finite() && v > 0.0,
+            Range::NonNegative => v.is_finite() && v >= 0.0,
+            Range::AtLeast(x) => v.is_finite() && v >= x,
+            Range::Int(lo, hi) => v >= lo as f64 && v <= hi as f64 && v.fract() == 0.0,
+            Range::Choice(_) | Range::Form(_) => true,
+        }
+    }
+}
+
+impl std::fmt::Display for Range {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match *self {
+            Range::Open(lo, hi) => write!(f, "in ({lo}, {hi})"),
+            Range::Closed(lo, hi) => write!(f, "in [{lo}, {hi}]"),
+            Range::OpenClosed(lo, hi) => write!(f, "in ({lo}, {hi}]"),
+            Range::Positive => write!(f, "finite and > 0"),
+            Range::NonNegative => write!(f, "finite and >= 0"),
+            Range::AtLeast(x) => write!(f, "finite and >= {x}"),
+            Range::Int(lo, u64::MAX) => write!(f, "an integer >= {lo}"),
+            Range::Int(lo, hi) => write!(f, "in [{lo}, {hi}]"),
+            Range::Choice(words) => {
+                let w: Vec<String> = words.iter().map(|w| format!("`{w}`")).collect();
+                match w.len() {
+                    2 => write!(f, "{} or {}", w[0], w[1]),
+                    _ => write!(f, "one of {}", w.join(", ")),
+                }
+            }
+            Range::Form(text) => f.write_str(text),
+        }
+    }
+}
+
+/// How `config --print-default` shows a key.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Shown {
+    /// `key = default`.
+    Default,
+    /// `key = example`, active although the key has no default in [`RunConfig`].
+    Active(&'static str),
+    /// `# key = example`: an optional key, shown commented out.
+    Example(&'static str),
+}
+
+/// One run parameter.
+#[derive(Clone, Copy, Debug)]
+pub struct Param {
+    /// TOML key (and, with dashes, the flag).
+    pub key: &'static str,
+    /// Section of the printed default configuration.
+    pub section: &'static str,
+    /// Unit (empty: dimensionless or not a number).
+    pub unit: &'static str,
+    /// Valid values.
+    pub range: Range,
+    /// What it is, in a line.
+    pub doc: &'static str,
+    /// The default in words where `RunConfig::default()` leaves the key unset.
+    pub unset: &'static str,
+    /// Whether `shear` and `relax` have a flag for it.
+    pub flag: bool,
+    /// How the printed default configuration shows it.
+    pub shown: Shown,
+}
+
+const fn p(key: &'static str, section: &'static str, unit: &'static str, range: Range) -> Param {
+    Param { key, section, unit, range, doc: "", unset: "", flag: true, shown: Shown::Default }
+}
+
+impl Param {
+    const fn doc(self, doc: &'static str) -> Self {
+        Param { doc, ..self }
+    }
+    const fn unset(self, unset: &'static str, shown: Shown) -> Self {
+        Param { unset, shown, ..self }
+    }
+    const fn toml_only(self) -> Self {
+        Param { flag: false, ..self }
+    }
+}
+
+/// The most steps one run may take (about 30 years at 1e6 steps/s; beyond it a strain, time
+/// or `dt` is surely a typo).
+pub const MAX_STEPS: f64 = 1e15;
+
+/// The most particles (pair lists index particles with 31 bits; a particle takes about 1 kB).
+pub const MAX_PARTICLES: usize = 1 << 30;
+
+const SYSTEM: &str = "system";
+const MODEL: &str = "model";
+const DRIVE: &str = "drive and integration";
+const OUTPUT: &str = "outputs";
+const EXEC: &str = "execution";
+const RELAX: &str = "relax only";
+
+/// Every key of [`RunConfig`], in the order of the printed default configuration.
+pub const PARAMS: &[Param] = &[
+    p("n", SYSTEM, "", Range::Int(2, MAX_PARTICLES as u64))
+        .doc("number of particles (50:50 small/big by default)"),
+    p("phi", SYSTEM, "", Range::Open(0.0, 1.0)).doc("packing fraction sum V_i / V"),
+    p("phi_convention", SYSTEM, "", Range::Choice(&["volume", "seed"]))
+        .doc("how phi is read: volume (the true sum V_i / V) or seed (the seed report's: oblates true phi / alpha)")
+        .unset("volume", Shown::Example("\"seed\"")),
+    p("alpha", SYSTEM, "", Range::Closed(0.1, 10.0))
+        .doc("aspect ratio a/b of both species (> 1 prolate, < 1 oblate)"),
+    p("axes", SYSTEM, "", Range::Choice(&["volume", "long"]))
+        .doc("semi-axes from alpha: volume (the volume of the sphere of radius R) or long (the long semi-axis is R, small mass 1)")
+        .unset("volume", Shown::Example("\"long\"")),
+    p("size_ratio", SYSTEM, "", Range::AtLeast(1.0)).doc("nominal radius big/small; small R = 0.5"),
+    p("big_fraction", SYSTEM, "", Range::Closed(0.0, 1.0)).doc("fraction of big particles"),
+    p("density", SYSTEM, "m/d^3", Range::Positive)
+        .doc("mass per volume")
+        .unset("small mass 1", Shown::Example("1.909859"))
+        .toml_only(),
+    p("small_axes", SYSTEM, "d", Range::Form("three semi-axes > 0"))
+        .doc("explicit semi-axes [a, b, c] (body x, y, z) of the small species; overrides alpha")
+        .unset("from alpha", Shown::Example("[0.6, 0.45, 0.45]"))
+        .toml_only(),
+    p("big_axes", SYSTEM, "d", Range::Form("three semi-axes > 0"))
+        .doc("explicit semi-axes of the big species (give both or neither)")
+        .unset("from alpha", Shown::Example("[0.84, 0.63, 0.63]"))
+        .toml_only(),
+    p("ke", MODEL, "k_e", Range::Positive).doc("elastic constant k_e"),
+    p("kd", MODEL, "m/t0", Range::NonNegative).doc("dissipation constant k_d"),
+    p("dissipation", MODEL, "", Range::Choice(&["cd", "rd"]))
+        .doc("cd (contact, with rotation) or rd (reservoir)"),
+    p("dynamics", MODEL, "", Range::Choice(&["inertial", "overdamped"]))
+        .doc("inertial or overdamped (rd only)"),
+    p("shear_rate", DRIVE, "1/t0", Range::NonNegative).doc("shear rate gamma_dot (> 0 for relax)"),
+    p("strain", DRIVE, "", Range::NonNegative)
+        .doc("strain to shear to (or give steps instead, not both)")
+        .unset("0.2", Shown::Active("0.2")),
+    p("steps", DRIVE, "", Range::Int(0, MAX_STEPS as u64))
+        .doc("steps to shear for, instead of strain")
+        .unset("none", Shown::Example("4000")),
+    p("dt", DRIVE, "t0", Range::Positive)
+        .doc("time step, below the stability bound for k_e, k_d and the masses"),
+    p("skin", DRIVE, "d", Range::OpenClosed(0.0, 2.0)).doc("neighbour-list skin").toml_only(),
+    p("seed", DRIVE, "", Range::Form("an integer >= 0"))
+        .doc("seed of the random initial configuration"),
+    p("init", DRIVE, "", Range::Form("a file or a finished run directory"))
+        .doc("start from this state: extended XYZ (spherojam, OVITO, ASE), GSD, checkpoint or run directory; n, phi, box and strain come from it")
+        .unset("a random state", Shown::Example("\"start.xyz\"")),
+    p("init_phi", DRIVE, "", Range::Open(0.0, 1.0))
+        .doc("with init: compress or expand the state affinely to this packing fraction first")
+        .unset("none", Shown::Example("0.64")),
+    p("out", OUTPUT, "", Range::Form("a directory path"))
+        .doc("run directory (never overwritten without --force)"),
+    p("transient", OUTPUT, "", Range::NonNegative)
+        .doc("strain skipped at the start of summary.json, below the sheared strain")
+        .unset("a fifth of the sheared strain", Shown::Example("0.04")),
+    p("sample_every", OUTPUT, "steps", Range::Int(1, u64::MAX)).doc("steps between rows of timeseries.csv"),
+    p("snapshot_every", OUTPUT, "steps", Range::Int(0, u64::MAX))
+        .doc("steps between frames of snapshots.xyz (0: final state only)"),
+    p("gsd", OUTPUT, "", Range::Choice(&["true", "false"]))
+        .doc("also write the frames as trajectory.gsd (HOOMD-blue's schema: HOOMD, gsd, freud, OVITO)")
+        .unset("false", Shown::Example("true")),
+    p("per_particle", OUTPUT, "", Range::Choice(&["true", "false"]))
+        .doc("at snapshot times also write per-particle forces, torques, virials and contacts.csv")
+        .unset("false", Shown::Example("true")),
+    p(
+        "checkpoint_every",
+        OUTPUT,
+        "",
+        Range::Form("a strain > 0 (e.g. 0.05) or a wall-clock time (90s, 10m, 2h)"),
+    )
+    .doc("checkpoint interval"),
+    p("backend", EXEC, "", Range::Form("serial, rayon, simd, rayon-simd or auto"))
+        .doc("force backend (auto times each on this run's state and keeps the fastest)"),
+    p("threads", EXEC, "", Range::Int(0, 4096)).doc("threads, 0 for all cores"),
+    p("relax_p_stop", RELAX, "k_e/d^3", Range::Positive).doc("stop when p falls below this"),
+    p("relax_time_max", RELAX, "t0", Range::Positive).doc("or after this much time without drive"),
+    p("fit_p_min", RELAX, "k_e/d^3", Range::Positive)
+        .doc("lower end of the fit window of ln p(t), below fit_p_max"),
+    p("fit_p_max", RELAX, "k_e/d^3", Range::Positive).doc("upper end of the fit window of ln p(t)"),
+];
+
+/// The parameter of TOML key `key`.
+pub fn param(key: &str) -> &'static Param {
+    PARAMS.iter().find(|p| p.key == key).unwrap_or_else(|| panic!("no run parameter `{key}`"))
+}
+
+/// The one-line error for `key` outside `range` (the flag named where there is one).
+pub fn range_err(key: &str, range: &str, value: impl std::fmt::Display) -> CliError {
+    let flag = PARAMS.iter().any(|p| p.key == key && p.flag);
+    if flag {
+        CliError::Input(format!(
+            "{key} must be {range}, got {value} (flag --{}, TOML key {key})",
+            key.replace('_', "-")
+        ))
+    } else {
+        CliError::Input(format!("{key} must be {range}, got {value} (TOML key {key})"))
+    }
+}
+
+/// Checks a number against the range of its key.
+pub fn check(key: &str, v: f64) -> Result<(), CliError> {
+    let r = param(key).range;
+    if r.contains(v) { Ok(()) } else { Err(range_err(key, &r.to_string(), v)) }
+}
+
+/// Checks a word against the choices of its key.
+pub fn check_choice(key: &str, v: &str) -> Result<(), CliError> {
+    match param(key).range {
+        Range::Choice(words) if !words.contains(&v) => {
+            Err(range_err(key, &param(key).range.to_string(), v))
+        }
+        _ => Ok(()),
+    }
+}
+
+/// The defaults of `RunConfig::default()` as TOML values, by key.
+fn defaults() -> toml::Table {
+    toml::Table::try_from(RunConfig::default()).expect("the defaults serialise")
+}
+
+fn show(v: &toml::Value) -> String {
+    match v {
+        toml::Value::String(s) => s.clone(),
+        v => v.to_string(),
+    }
+}
+
+/// The help line of a flag: doc, range, unit and default.
+pub fn help(p: &Param) -> String {
+    let d = defaults();
+    let default = d.get(p.key).map(show).unwrap_or_else(|| p.unset.to_string());
+    let unit = if p.unit.is_empty() { String::new() } else { format!(", in {}", p.unit) };
+    let range = match p.range {
+        Range::Choice(_) if p.key == "gsd" || p.key == "per_particle" => String::new(),
+        r => format!(" ({r}{unit})"),
+    };
+    format!("{}{range} [{default}]", p.doc)
+}
+
+/// Keys whose flags may be given with `--resume` (extending a run to a larger strain).
+const WITH_RESUME: [&str; 2] = ["strain", "transient"];
+
+/// `cmd` with the help of every run-parameter flag of its `shear` and `relax` subcommands
+/// taken from [`PARAMS`], and `--resume` conflicting with all of them but [`WITH_RESUME`].
+pub fn document(cmd: clap::Command) -> clap::Command {
+    let runs = |sub: clap::Command| {
+        let mut sub = sub;
+        for p in PARAMS.iter().filter(|p| p.flag) {
+            sub = sub.mut_arg(p.key, |a| a.help(help(p)));
+        }
+        let conflicts: Vec<&str> = ["config", "force"]
+            .into_iter()
+            .chain(PARAMS.iter().filter(|p| p.flag && !WITH_RESUME.contains(&p.key)).map(|p| p.key))
+            .collect();
+        sub.mut_arg("resume", |a| a.conflicts_with_all(conflicts))
+    };
+    cmd.mut_subcommand("shear", runs).mut_subcommand("relax", runs)
+}
+
+/// A fully commented default configuration file, every key with its doc, range and unit.
+pub fn default_toml() -> String {
+    let d = defaults();
+    let mut out = String::from(
+        "# spherojam run configuration (spherojam shear --config FILE, spherojam relax --config FILE).\n\
+         # Every key is optional; flags override the file. Units: lengths in small-particle diameters d,\n\
+         # masses in small-particle masses m, energies in k_e, time in t0 = sqrt(m d^2 / k_e).\n",
+    );
+    let mut section = "";
+    for p in PARAMS {
+        if p.section != section {
+            section = p.section;
+            out += &format!("\n# --- {section} ---\n");
+        }
+        let unit = if p.unit.is_empty() { String::new() } else { format!(", in {}", p.unit) };
+        let note = format!("# {}; {}{unit}", p.doc, p.range);
+        let line = match (p.shown, d.get(p.key)) {
+            (Shown::Default, Some(v)) => format!("{} = {v}", p.key),
+            (Shown::Active(x), _) => format!("{} = {x}", p.key),
+            (Shown::Example(x), _) => format!("# {} = {x}", p.key),
+            (Shown::Default, None) => unreachable!("key `{}` has no default", p.key),
+        };
+        let note = match p.shown {
+            Shown::Example(_) => format!("{note} [{}]", p.unset),
+            _ => note,
+        };
+        out += &format!("{line:<24} {note}\n");
+    }
+    debug_assert_eq!(DEFAULT_STRAIN.to_string(), param("strain").unset);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::{CommandFactory, Parser};
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(subcommand)]
+        run: Sub,
+    }
+    #[derive(clap::Subcommand)]
+    enum Sub {
+        Shear(crate::config::RunArgs),
+        Relax(crate::config::RunArgs),
+    }
+
+    /// The table holds every key of the configuration, once, and no other; every key that
+    /// `RunConfig::default()` leaves unset has its default in words; the flags are exactly the
+    /// table's flag keys, each documented from the table.
+    #[test]
+    fn the_table_matches_the_configuration_and_the_flags() {
+        let full = RunConfig {
+            phi_convention: "seed".into(),
+            axes: "long".into(),
+            density: Some(1.0),
+            small_axes: Some([1.0; 3]),
+            big_axes: Some([1.0; 3]),
+            strain: Some(1.0),
+            steps: Some(1),
+            transient: Some(0.1),
+            gsd: true,
+            per_particle: true,
+            init: Some("x".into()),
+            init_phi: Some(0.5),
+            ..RunConfig::default()
+        };
+        let mut keys: Vec<String> = toml::Table::try_from(full).unwrap().keys().cloned().collect();
+        let mut table: Vec<String> = PARAMS.iter().map(|p| p.key.to_string()).collect();
+        keys.sort();
+        table.sort();
+        assert_eq!(keys, table);
+        let d = defaults();
+        for p in PARAMS {
+            assert!(d.contains_key(p.key) || !p.unset.is_empty(), "{}: no default", p.key);
+            assert!(!p.doc.is_empty(), "{}: no doc", p.key);
+        }
+        let cmd = document(Cli::command());
+        let shear = cmd.find_subcommand("shear").unwrap();
+        let mut flags: Vec<String> = shear
+            .get_arguments()
+            .map(|a| a.get_id().to_string())
+            .filter(|id| !["config", "resume", "force", "quiet"].contains(&id.as_str()))
+            .collect();
+        let mut table_flags: Vec<String> =
+            PARAMS.iter().filter(|p| p.flag).map(|p| p.key.to_string()).collect();
+        flags.sort();
+        table_flags.sort();
+        assert_eq!(flags, table_flags);
+        let phi = shear.get_arguments().find(|a| a.get_id() == "phi").unwrap();
+        assert_eq!(
+            phi.get_help().unwrap().to_string(),
+            "packing fraction sum V_i / V (in (0, 1)) [0.65]"
+        );
+    }
+
+    /// Ranges accept their ends as documented and refuse what lies outside, NaN included.
+    #[test]
+    fn ranges_hold_their_ends() {
+        assert!(Range::Open(0.0, 1.0).contains(0.5) && !Range::Open(0.0, 1.0).contains(1.0));
+        assert!(
+            Range::Closed(0.1, 10.0).contains(10.0) && !Range::Closed(0.1, 10.0).contains(f64::NAN)
+        );
+        assert!(
+            Range::OpenClosed(0.0, 2.0).contains(2.0) && !Range::OpenClosed(0.0, 2.0).contains(0.0)
+        );
+        assert!(!Range::Positive.contains(0.0) && !Range::Positive.contains(f64::INFINITY));
+        assert!(Range::NonNegative.contains(0.0) && !Range::NonNegative.contains(-1e-300));
+        assert!(Range::Int(1, 3).contains(3.0) && !Range::Int(1, 3).contains(1.5));
+        assert_eq!(Range::Choice(&["cd", "rd"]).to_string(), "`cd` or `rd`");
+        let e = check("phi", 1.2).unwrap_err().to_string();
+        assert_eq!(e, "phi must be in (0, 1), got 1.2 (flag --phi, TOML key phi)");
+        let e = check("skin", 3.0).unwrap_err().to_string();
+        assert_eq!(e, "skin must be in (0, 2], got 3 (TOML key skin)");
+    }
+}
