@@ -1,16 +1,11 @@
-//! The library behind the `spherojam` binary: configuration, run directories, checkpoints,
-//! output formats and commands. All physics comes from `spherojam-core`.
+//! The library behind the `spherojam` binary: the commands ([`cmd`], one module each), the run
+//! configuration and its parameter table, start states, summaries and plotting. Physics comes
+//! from `spherojam-core`, file formats from `spherojam-io`, fits from `spherojam-analysis`.
 
-pub mod bench_cmd;
-pub mod collect;
+pub mod cmd;
 pub mod config;
-pub mod contact_cmd;
 pub mod error;
-pub mod fit_cmd;
 pub mod init;
 pub mod params;
 pub mod plot;
-pub mod run;
 pub mod summary;
-pub mod sweep;
-pub mod validate;

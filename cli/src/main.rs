@@ -1,9 +1,8 @@
 //! `spherojam`: the command-line front end. All physics comes from `spherojam-core`; this crate
 //! only parses arguments, reads and writes files and reports errors.
 
-use spherojam_cli::{
-    bench_cmd, collect, config, contact_cmd, error, fit_cmd, params, plot, run, sweep, validate,
-};
+use spherojam_cli::cmd::{bench, collect, contact, fit, plot, plot_table, run, sweep, validate};
+use spherojam_cli::{config, error, params};
 
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use std::process::ExitCode;
@@ -20,7 +19,7 @@ struct Cli {
 enum Command {
     /// Evaluate the contact kernel on a case file (format of tests/data/README.md) and write
     /// `{"suite", "cases": [{"id", "computed": {...}}]}` for the reference checker.
-    Contact(contact_cmd::ContactArgs),
+    Contact(contact::ContactArgs),
     /// Steady shear. With no arguments: N = 1024, alpha = 1.3, phi = 0.65, CD,
     /// gamma_dot = 1e-4, to strain 0.2, results in ./spherojam-run.
     Shear(config::RunArgs),
@@ -33,7 +32,7 @@ enum Command {
     /// Exact-solution checks of the validation suite (JSON rows).
     Validate(validate::ValidateArgs),
     /// Engine throughput per backend and N on sheared steady states (no criterion).
-    Bench(bench_cmd::BenchArgs),
+    Bench(bench::BenchArgs),
     /// A grid of runs, locally or as a SLURM job array.
     Sweep(sweep::SweepArgs),
     /// One table row per finished run: parameters, summary means and errors.
@@ -41,13 +40,13 @@ enum Command {
     /// Plot columns of a run's timeseries.csv against strain or time (PNG or SVG).
     Plot(plot::PlotArgs),
     /// Scaling collapse of p (or sigma) from a collected table (weighted Levenberg-Marquardt).
-    Collapse(fit_cmd::CollapseArgs),
+    Collapse(fit::CollapseArgs),
     /// Soft-to-hard mapping eta_p = A (phi_J - phi + c E^w)^(-beta) from a collected table.
-    Mapping(fit_cmd::MappingArgs),
+    Mapping(fit::MappingArgs),
     /// Relaxation times tau = A (phi_J - phi)^(-beta) from a table of relax runs.
-    Relaxation(fit_cmd::RelaxationArgs),
+    Relaxation(fit::RelaxationArgs),
     /// Plots of a collected table against phi: rheology, contacts or orientation.
-    PlotTable(fit_cmd::PlotTableArgs),
+    PlotTable(plot_table::PlotTableArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -84,16 +83,16 @@ fn main() -> ExitCode {
         }
     };
     let result = match cli.command {
-        Command::Contact(args) => contact_cmd::run(&args),
+        Command::Contact(args) => contact::run(&args),
         Command::Shear(args) => run::run(config::Protocol::Shear, &args),
         Command::Relax(args) => run::run(config::Protocol::Relax, &args),
         Command::Sweep(args) => sweep::run(&args),
-        Command::Bench(args) => bench_cmd::run(&args),
+        Command::Bench(args) => bench::run(&args),
         Command::Validate(args) => validate::run(&args),
-        Command::Collapse(args) => fit_cmd::run_collapse(&args),
-        Command::Mapping(args) => fit_cmd::run_mapping(&args),
-        Command::Relaxation(args) => fit_cmd::run_relaxation(&args),
-        Command::PlotTable(args) => fit_cmd::run_plot_table(&args),
+        Command::Collapse(args) => fit::run_collapse(&args),
+        Command::Mapping(args) => fit::run_mapping(&args),
+        Command::Relaxation(args) => fit::run_relaxation(&args),
+        Command::PlotTable(args) => plot_table::run(&args),
         Command::Backends => {
             println!(
                 "backends compiled in: {}",

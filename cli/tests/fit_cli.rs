@@ -3,7 +3,7 @@
 //! Gaussian noise are fitted back within three reported errors, JSON and plots are written, and
 //! bad or insufficient data is a one-line error with exit code 2 (never a silent fit).
 
-use spherojam_cli::collect::header;
+use spherojam_cli::cmd::collect::header;
 use spherojam_core::rng::{Xoshiro256pp, uniform};
 use std::path::PathBuf;
 use std::process::Command;

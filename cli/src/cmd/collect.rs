@@ -1,9 +1,9 @@
 //! `spherojam collect SWEEP_DIR... -o table.csv`: one row per run directory with its
 //! parameters and every summary mean and error, for pandas and for the fits.
 
+use crate::cmd::run::{RUN_TOML, SUMMARY, header_protocol};
 use crate::config::{RunConfig, parse_config};
 use crate::error::CliError;
-use crate::run::{RUN_TOML, SUMMARY, header_protocol};
 use serde_json::Value;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};

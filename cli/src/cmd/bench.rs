@@ -130,7 +130,7 @@ pub fn run(a: &BenchArgs) -> Result<(), CliError> {
     println!(
         "spherojam bench: {} packing, instruction set {}, threads {}",
         packing.name(),
-        crate::run::instruction_set(),
+        crate::cmd::run::instruction_set(),
         if a.threads == 0 { "all".to_string() } else { a.threads.to_string() }
     );
     println!(
@@ -201,7 +201,7 @@ pub fn run(a: &BenchArgs) -> Result<(), CliError> {
     }
     if let Some(p) = &a.json {
         let stages: Vec<_> = stages.iter().map(Stages::json).collect();
-        let v = json!({"instruction_set": crate::run::instruction_set(), "packing": packing.name(), "threads": a.threads, "rows": rows, "stages": stages, "peak_rss_mib": peak});
+        let v = json!({"instruction_set": crate::cmd::run::instruction_set(), "packing": packing.name(), "threads": a.threads, "rows": rows, "stages": stages, "peak_rss_mib": peak});
         std::fs::write(p, serde_json::to_string_pretty(&v).expect("json") + "\n")
             .map_err(|source| CliError::Write { path: p.clone(), source })?;
     }

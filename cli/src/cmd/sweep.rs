@@ -32,9 +32,9 @@
 //! `DIR/.claims/pKKKK.lock` held while it runs. The operating system drops the lock when its
 //! process ends, however it ends, so the claim of a killed process is free again at once.
 
+use crate::cmd::run::{run_point, run_state};
 use crate::config::{Protocol, Resolved, RunConfig, parse_config};
 use crate::error::CliError;
-use crate::run::{run_point, run_state};
 use serde::Deserialize;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
