@@ -9,7 +9,7 @@
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use spherojam_backends::BackendKind;
-use spherojam_benches::{Packing, bench_simulation, contact_pairs};
+use spherojam_workloads::{Packing, bench_simulation, contact_pairs};
 use spherojam_core::contact::{ContactOptions, contact_spheroids};
 use std::hint::black_box;
 

@@ -3,7 +3,7 @@
 //! can be compared. `cargo run --release -p spherojam-benches --example steptime -- N BACKEND
 //! THREADS [REPS]`; `STEPS` sets the steps per repetition (default 2e6 / N).
 use spherojam_backends::BackendKind;
-use spherojam_benches::{Packing, bench_simulation};
+use spherojam_workloads::{Packing, bench_simulation};
 use std::time::Instant;
 
 fn main() {

@@ -25,7 +25,7 @@
 
 use spherojam_backends::simd_backend::{simd_description, simd_pairs};
 use spherojam_backends::{BackendKind, RayonSimdBackend, SimdBackend};
-use spherojam_benches::{Packing, bench_simulation, dense_pairs};
+use spherojam_workloads::{Packing, bench_simulation, dense_pairs};
 use spherojam_core::contact::kernel::{self, SpheroidL};
 use spherojam_core::contact::lane::{Lane, LaneMask, Vec3L, f64x4, f64x8};
 use spherojam_core::contact::{Contact, ContactOptions, SpheroidFrame, contact_spheroids};

@@ -13,7 +13,7 @@ use crate::error::CliError;
 use serde_json::json;
 use spherojam_backends::BackendKind;
 use spherojam_backends::simd_backend::SimdLane;
-use spherojam_benches::{Packing, bench_simulation};
+use spherojam_workloads::{Packing, bench_simulation};
 use spherojam_core::contact::lane::Lane;
 use spherojam_core::force::{Frames, SpheroidFrames};
 use spherojam_core::pipeline::{Pipeline, PipelineStats};
@@ -72,7 +72,7 @@ fn fresh_simulation(
     let (sys, state) = sheared_mixture(
         &Mixture::new(n, phi, alpha),
         Model::default(),
-        spherojam_benches::BENCH_RATE,
+        spherojam_workloads::BENCH_RATE,
         2017,
     )
     .map_err(|e| CliError::Input(e.to_string()))?;
@@ -85,14 +85,14 @@ fn fresh_simulation(
         Dynamics::Inertial,
     )
     .map_err(|e| CliError::Input(e.to_string()))?;
-    sim.set_sampling(spherojam_benches::BENCH_SAMPLE_EVERY, u64::MAX);
+    sim.set_sampling(spherojam_workloads::BENCH_SAMPLE_EVERY, u64::MAX);
     Ok(sim)
 }
 
 /// Runs the command.
 pub fn run(a: &BenchArgs) -> Result<(), CliError> {
     if let Some(d) = &a.cache {
-        spherojam_benches::use_cache_dir(d.clone());
+        spherojam_workloads::use_cache_dir(d.clone());
     }
     let ns: Vec<usize> =
         a.n.split(',')
