@@ -60,7 +60,7 @@ fn last_frame(text: &str) -> Result<&str, String> {
 /// Reads the starting state of `path` (module doc).
 pub fn read(path: &Path) -> Result<InitState, CliError> {
     let file = if path.is_dir() {
-        if !path.join(crate::cmd::run::SUMMARY).exists() {
+        if !path.join(spherojam_io::summary::SUMMARY).exists() {
             return Err(CliError::Input(format!(
                 "init: {} is not a finished run (no summary.json): finish it first with --resume, or give a snapshot file",
                 path.display()

@@ -4,17 +4,16 @@
 //! a fit of `ln p` against time (with the decades of `p` it spans and its `R^2`, to judge how
 //! exponential the decay was) and `tau_diss = 2 E / (sigma gamma_dot)` from the sheared part.
 
-use serde_json::{Map, Value, json};
 use spherojam_analysis::{BlockEstimate, block_average, line_fit};
 use spherojam_core::Mat3;
 use spherojam_core::observe::largest_eigen;
+use spherojam_io::summary::{Estimate, Nematic, Relaxation, SteadyState, Summary, Value};
 use spherojam_io::table::TimeSeries;
 
-fn est_json(e: &BlockEstimate) -> Value {
-    json!({"mean": e.mean, "error": e.error, "block_size": e.block_size, "blocks": e.blocks})
+fn est(e: &BlockEstimate) -> Estimate {
+    Estimate { block_size: e.block_size, blocks: e.blocks, error: e.error, mean: e.mean }
 }
 
-/// Ratio `mean(a)/mean(b)` with the delta-method error from blocks of `a - r b`.
 fn ratio(a: &[f64], b: &[f64]) -> BlockEstimate {
     let ma = a.iter().sum::<f64>() / a.len() as f64;
     let mb = b.iter().sum::<f64>() / b.len() as f64;
@@ -31,14 +30,14 @@ pub fn summarize(
     protocol: &str,
     transient: f64,
     fit: Option<(f64, f64)>,
-) -> Value {
+) -> Summary {
     let rate_col = table.column("shear_rate", &(0..table.len()).collect::<Vec<_>>());
     let strain_col = table.column("strain", &(0..table.len()).collect::<Vec<_>>());
     let s0 = strain_col.first().copied().unwrap_or(0.0);
     let steady: Vec<usize> = (0..table.len())
         .filter(|&r| rate_col[r] > 0.0 && strain_col[r] - s0 >= transient)
         .collect();
-    let mut q = Map::new();
+    let mut q = SteadyState::default();
     let gamma = steady.first().map(|&r| rate_col[r]).unwrap_or(0.0);
     if steady.len() >= 4 {
         let p = table.column("p", &steady);
@@ -55,15 +54,15 @@ pub fn summarize(
             "p2_contacts",
             "rotation_rate",
         ] {
-            q.insert(name.into(), est_json(&block_average(&table.column(name, &steady))));
+            q.set(name, est(&block_average(&table.column(name, &steady))));
         }
         let eta: Vec<f64> = p.iter().map(|x| x / gamma).collect();
         let bag: Vec<f64> = p.iter().map(|x| x / (gamma * gamma)).collect();
-        q.insert("eta_p".into(), est_json(&block_average(&eta)));
-        q.insert("B_p".into(), est_json(&block_average(&bag)));
+        q.eta_p = Some(est(&block_average(&eta)));
+        q.B_p = Some(est(&block_average(&bag)));
         // The macroscopic friction coefficient sigma/p (not the Perram-Wertheim mu of a pair).
-        q.insert("friction".into(), est_json(&ratio(&sigma, &p)));
-        q.insert("p_el_over_p".into(), est_json(&ratio(&table.column("p_el", &steady), &p)));
+        q.friction = Some(est(&ratio(&sigma, &p)));
+        q.p_el_over_p = Some(est(&ratio(&table.column("p_el", &steady), &p)));
         // S2 from the time-averaged order tensor (docs/physics.md), error from its projection.
         let comp = |n: &str| table.column(n, &steady);
         let (xx, yy, zz, xy, xz, yz) =
@@ -78,14 +77,15 @@ pub fn summarize(
             })
             .collect();
         let e = block_average(&proj);
-        q.insert("S2".into(), json!({"mean": s2, "error": e.error, "block_size": e.block_size, "blocks": e.blocks, "director": [dir.x, dir.y, dir.z]}));
+        q.S2 = Some(Nematic {
+            block_size: e.block_size,
+            blocks: e.blocks,
+            director: [dir.x, dir.y, dir.z],
+            error: e.error,
+            mean: s2,
+        });
     }
-    let mut out = Map::new();
-    out.insert("protocol".into(), json!(protocol));
-    out.insert("shear_rate".into(), json!(gamma));
-    out.insert("transient_strain".into(), json!(transient));
-    out.insert("samples".into(), json!(steady.len()));
-    out.insert("steady_state".into(), Value::Object(q.clone()));
+    let mut relaxation = None;
     if let Some((pmin, pmax)) = fit {
         let relax: Vec<usize> = (0..table.len()).filter(|&r| rate_col[r] == 0.0).collect();
         let t = table.column("time", &relax);
@@ -97,42 +97,50 @@ pub fn summarize(
             .filter(|&(_, &p)| p > pmin && p < pmax)
             .map(|(t, p)| (t - t0, p.ln()))
             .unzip();
-        let mut r = Map::new();
-        r.insert("fit_window".into(), json!([pmin, pmax]));
-        r.insert("points".into(), json!(x.len()));
+        let mut r = Relaxation {
+            decades: None,
+            fit_window: [pmin, pmax],
+            note: None,
+            points: x.len(),
+            r_squared: None,
+            tau: None,
+            tau_diss: None,
+        };
         match line_fit(&x, &y) {
             Some(f) if f.slope < 0.0 => {
-                r.insert(
-                    "tau".into(),
-                    json!({"mean": -1.0 / f.slope, "error": f.slope_error / (f.slope * f.slope)}),
-                );
+                r.tau = Some(Value {
+                    error: f.slope_error / (f.slope * f.slope),
+                    mean: -1.0 / f.slope,
+                });
                 // How much of an exponential the fit saw: decades of p, and the line's R^2.
                 let (lo, hi) = y
                     .iter()
                     .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
-                r.insert("decades".into(), json!((hi - lo) / std::f64::consts::LN_10));
-                r.insert("r_squared".into(), json!(f.r_squared));
+                r.decades = Some((hi - lo) / std::f64::consts::LN_10);
+                r.r_squared = Some(f.r_squared);
             }
-            Some(_) => {
-                r.insert("tau".into(), Value::Null);
-                r.insert("note".into(), json!("ln p does not decrease in the fit window"));
-            }
+            Some(_) => r.note = Some("ln p does not decrease in the fit window".into()),
             None => {
-                r.insert("tau".into(), Value::Null);
-                r.insert(
-                    "note".into(),
-                    json!("fewer than 3 samples in the fit window: widen it or sample more often"),
-                );
+                r.note = Some(
+                    "fewer than 3 samples in the fit window: widen it or sample more often".into(),
+                )
             }
         }
-        let get =
-            |k: &str| q.get(k).and_then(|v| Some((v["mean"].as_f64()?, v["error"].as_f64()?)));
-        if let (Some((e, de)), Some((s, ds))) = (get("energy"), get("sigma")) {
+        let finite = |v: Option<Estimate>| v.filter(|v| v.mean.is_finite() && v.error.is_finite());
+        if let (Some(e), Some(s)) = (finite(q.energy), finite(q.sigma)) {
+            let (e, de, s, ds) = (e.mean, e.error, s.mean, s.error);
             let td = 2.0 * e / (s * gamma);
             let err = td * ((de / e).powi(2) + (ds / s).powi(2)).sqrt();
-            r.insert("tau_diss".into(), json!({"mean": td, "error": err}));
+            r.tau_diss = Some(Value { error: err, mean: td });
         }
-        out.insert("relaxation".into(), Value::Object(r));
+        relaxation = Some(r);
     }
-    Value::Object(out)
+    Summary {
+        protocol: protocol.into(),
+        relaxation,
+        samples: steady.len(),
+        shear_rate: gamma,
+        steady_state: q,
+        transient_strain: transient,
+    }
 }

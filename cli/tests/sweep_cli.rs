@@ -338,7 +338,7 @@ fn spec_without_strain_or_steps_uses_the_default_strain() {
 fn collect_refuses_foreign_or_unrepresentable_run_directories() {
     let cases: [(&str, &str, &str, &str); 3] = [
         ("plain", "", r#"{"steady_state": {}}"#, "not written by spherojam"),
-        ("summary", "# spherojam shear run\n", "[]", "corrupt summary (no `steady_state` table)"),
+        ("summary", "# spherojam shear run\n", "[]", "summary.json: corrupt summary ("),
         ("a,b", "# spherojam shear run\n", r#"{"steady_state": {}}"#, "has a comma"),
     ];
     for (k, (name, toml, summary, needle)) in cases.iter().enumerate() {

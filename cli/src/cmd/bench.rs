@@ -13,11 +13,11 @@ use crate::error::CliError;
 use serde_json::json;
 use spherojam_backends::BackendKind;
 use spherojam_backends::simd_backend::SimdLane;
-use spherojam_workloads::{Packing, bench_simulation};
 use spherojam_core::contact::lane::Lane;
 use spherojam_core::force::{Frames, SpheroidFrames};
 use spherojam_core::pipeline::{Pipeline, PipelineStats};
 use spherojam_core::simulation::Simulation;
+use spherojam_workloads::{Packing, bench_simulation};
 use std::path::PathBuf;
 use std::time::Instant;
 

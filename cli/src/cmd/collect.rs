@@ -1,10 +1,10 @@
 //! `spherojam collect SWEEP_DIR... -o table.csv`: one row per run directory with its
 //! parameters and every summary mean and error, for pandas and for the fits.
 
-use crate::cmd::run::{RUN_TOML, SUMMARY, header_protocol};
+use crate::cmd::run::{RUN_TOML, header_protocol};
 use crate::config::{RunConfig, parse_config};
 use crate::error::CliError;
-use serde_json::Value;
+use spherojam_io::summary::{SUMMARY, Summary};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -74,8 +74,9 @@ fn run_dirs(root: &Path) -> Result<Vec<PathBuf>, CliError> {
     Ok(out)
 }
 
-fn num(v: &Value) -> String {
-    match v.as_f64() {
+/// A number of the table: `{:e}`, or `NaN` where the summary has none (or a non-finite one).
+fn num(v: Option<f64>) -> String {
+    match v.filter(|x| x.is_finite()) {
         Some(x) => format!("{x:e}"),
         None => "NaN".into(),
     }
@@ -106,35 +107,26 @@ pub fn row(dir: &Path) -> Result<Option<String>, CliError> {
         )));
     }
     let c: RunConfig = parse_config(&text, &tp.display().to_string())?;
-    let st = std::fs::read_to_string(&sp)
-        .map_err(|source| CliError::Read { path: sp.clone(), source })?;
-    let s: Value = serde_json::from_str(&st)
-        .map_err(|e| CliError::Input(format!("{}: corrupt summary ({e})", sp.display())))?;
-    if !s.get("steady_state").is_some_and(Value::is_object) {
-        return Err(CliError::Input(format!(
-            "{}: corrupt summary (no `steady_state` table); delete it and resume the run to rewrite it",
-            sp.display()
-        )));
-    }
+    let s = Summary::read(&sp)?;
     let mut r = format!(
         "{name},{protocol},{},{},{},{},{},{},{},{},{},{}",
         c.n, c.phi, c.alpha, c.shear_rate, c.seed, c.ke, c.kd, c.dissipation, c.dynamics, c.dt
     );
-    let ss = &s["steady_state"];
     for q in QUANTITIES.iter() {
-        // Summaries written before the friction coefficient was renamed call it `mu`.
-        let e = if *q == "friction" && ss.get(q).is_none() { &ss["mu"] } else { &ss[*q] };
-        let _ = write!(r, ",{},{}", num(&e["mean"]), num(&e["error"]));
+        let e = s.steady_state.get(q);
+        let _ = write!(r, ",{},{}", num(e.map(|e| e.mean)), num(e.map(|e| e.error)));
     }
-    let rel = &s["relaxation"];
+    let rel = s.relaxation.as_ref();
+    let tau = rel.and_then(|r| r.tau);
+    let diss = rel.and_then(|r| r.tau_diss);
     let _ = write!(
         r,
         ",{},{},{},{},{}",
-        s["samples"].as_u64().unwrap_or(0),
-        num(&rel["tau"]["mean"]),
-        num(&rel["tau"]["error"]),
-        num(&rel["tau_diss"]["mean"]),
-        num(&rel["tau_diss"]["error"])
+        s.samples,
+        num(tau.map(|t| t.mean)),
+        num(tau.map(|t| t.error)),
+        num(diss.map(|t| t.mean)),
+        num(diss.map(|t| t.error))
     );
     Ok(Some(r))
 }

@@ -19,6 +19,7 @@ use spherojam_core::simulation::Simulation;
 use spherojam_io::checkpoint::{self, Checkpoint};
 use spherojam_io::gsd::Trajectory;
 use spherojam_io::per_particle::{CONTACTS, CONTACTS_HEADER, PerParticle};
+use spherojam_io::summary::SUMMARY;
 use spherojam_io::table::{LastLine, TIMESERIES, TimeSeries};
 use spherojam_io::xyz;
 use std::fs::{File, OpenOptions};
@@ -32,7 +33,6 @@ pub const RUN_TOML: &str = "run.toml";
 /// Snapshots.
 pub const SNAPSHOTS: &str = "snapshots.xyz";
 /// Summary.
-pub const SUMMARY: &str = "summary.json";
 const OURS: [&str; 8] = [
     RUN_TOML,
     TIMESERIES,
@@ -656,6 +656,5 @@ fn write_summary(res: &Resolved, dir: &Path) -> Result<(), CliError> {
     let table = TimeSeries::read(&dir.join(TIMESERIES), LastLine::Strict)?;
     let fit = (res.protocol == Protocol::Relax).then_some((c.fit_p_min, c.fit_p_max));
     let summary = summarize(&table, res.protocol.name(), c.transient.unwrap_or(0.0), fit);
-    let text = serde_json::to_string_pretty(&summary).expect("summary serialises") + "\n";
-    Ok(checkpoint::write_atomic(dir, SUMMARY, text.as_bytes())?)
+    Ok(checkpoint::write_atomic(dir, SUMMARY, summary.to_text().as_bytes())?)
 }
