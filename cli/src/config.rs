@@ -36,6 +36,10 @@ impl Protocol {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RunConfig {
+    /// `shear` or `relax`: the command the configuration is for (written to every run.toml;
+    /// a file without it runs with either command).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub protocol: Option<String>,
     /// Number of particles.
     pub n: usize,
     /// Packing fraction `sum V_i / V` (under `phi_convention = "seed"`, the seed's value).
@@ -133,6 +137,7 @@ fn is_volume(s: &String) -> bool {
 impl Default for RunConfig {
     fn default() -> Self {
         RunConfig {
+            protocol: None,
             n: 1024,
             phi: 0.65,
             phi_convention: "volume".into(),
@@ -365,6 +370,14 @@ impl RunConfig {
     /// Validates every value and converts to the engine's types. Nothing is run or written.
     pub fn validate(&self, protocol: Protocol) -> Result<Resolved, CliError> {
         let c = self;
+        if let Some(p) = &c.protocol {
+            check_choice("protocol", p)?;
+            if p != protocol.name() {
+                return Err(CliError::Input(format!(
+                    "the configuration is for a {p} run (key protocol): run it with `spherojam {p}`, or remove the key"
+                )));
+            }
+        }
         check("n", c.n as f64)?;
         check("phi", c.phi)?;
         check("alpha", c.alpha)?;
@@ -591,7 +604,11 @@ impl RunConfig {
         }
         let out = PathBuf::from(&c.out);
         Ok(Resolved {
-            config: RunConfig { transient: Some(transient), ..c },
+            config: RunConfig {
+                protocol: Some(protocol.name().into()),
+                transient: Some(transient),
+                ..c
+            },
             protocol,
             mixture,
             model,

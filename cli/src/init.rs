@@ -120,6 +120,8 @@ fn from_checkpoint(source: &Path, file: &Path, bytes: &[u8]) -> Result<InitState
     let ck = spherojam_io::checkpoint::decode(bytes, file)?;
     let origin = format!("init: the configuration in {}", file.display());
     let cfg = crate::config::parse_config(&ck.config_toml, &origin)?;
+    // Only the state and the system are taken: a relax run's state starts a shear run too.
+    let cfg = crate::config::RunConfig { protocol: None, ..cfg };
     let res = cfg.validate(crate::config::Protocol::Shear)?;
     let lengths = match &res.init {
         Some(parent) => parent.lengths,

@@ -124,6 +124,7 @@ pub const MAX_STEPS: f64 = 1e15;
 /// The most particles (pair lists index particles with 31 bits; a particle takes about 1 kB).
 pub const MAX_PARTICLES: usize = 1 << 30;
 
+const RUN: &str = "run";
 const SYSTEM: &str = "system";
 const MODEL: &str = "model";
 const DRIVE: &str = "drive and integration";
@@ -133,6 +134,10 @@ const RELAX: &str = "relax only";
 
 /// Every key of [`RunConfig`], in the order of the printed default configuration.
 pub const PARAMS: &[Param] = &[
+    p("protocol", RUN, "", Range::Choice(&["shear", "relax"]))
+        .doc("the command this configuration is for (every run.toml has it)")
+        .unset("either", Shown::Example("\"shear\""))
+        .toml_only(),
     p("n", SYSTEM, "", Range::Int(2, MAX_PARTICLES as u64))
         .doc("number of particles (50:50 small/big by default)"),
     p("phi", SYSTEM, "", Range::Open(0.0, 1.0)).doc("packing fraction sum V_i / V"),
@@ -345,6 +350,7 @@ mod tests {
     #[test]
     fn the_table_matches_the_configuration_and_the_flags() {
         let full = RunConfig {
+            protocol: Some("shear".into()),
             phi_convention: "seed".into(),
             axes: "long".into(),
             density: Some(1.0),

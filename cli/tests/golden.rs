@@ -1,7 +1,9 @@
 //! Refactors change no output: a short shear (GSD, per-particle output), a short relax, a
 //! two-point sweep, their collected table and the collapse and mapping fits
 //! (`golden/make.sh`) give files whose FNV-1a 64 hashes are those of `golden/expected.txt`,
-//! written from the engine at commit 1eee5ab (before the analysis and io crates). Lines of
+//! written from the engine at commit 1eee5ab (before the analysis and io crates); `run.toml`
+//! and the checkpoints (which hold its text) were re-recorded when `protocol` became a key of
+//! it, every other file unchanged since. Lines of
 //! `run.toml` that record when and on which instruction set a run started are left out. The
 //! contract holds on one platform (the math library's `sin`, `cos`, `exp` enter the bits).
 //!

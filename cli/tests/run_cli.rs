@@ -1012,3 +1012,71 @@ fn auto_backend_picks_a_compiled_backend() {
     let toml = String::from_utf8(read(&d.join("run.toml"))).unwrap();
     assert!(toml.contains(&format!("# backend = \"{chosen}\"")), "{toml}");
 }
+
+/// run.toml names its protocol as a key: a relax run's file given to `shear` is refused with
+/// the command to use, a file without the key runs with either command, and a run directory
+/// written before the key existed (protocol only in the first comment line) still collects
+/// with its protocol.
+#[test]
+fn the_protocol_is_a_key_of_run_toml() {
+    let root = scratch("protocol");
+    let relax = root.join("relax");
+    let st = bin()
+        .args(["relax", "--n", "64", "--phi", "0.66", "--shear-rate", "1e-2", "--strain", "0.05"])
+        .args(["--relax-time-max", "20", "--quiet", "--out"])
+        .arg(&relax)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let text = String::from_utf8(read(&relax.join("run.toml"))).unwrap();
+    assert!(text.lines().any(|l| l == "protocol = \"relax\""), "{text}");
+    refused(
+        bin()
+            .args(["shear", "--quiet", "--config"])
+            .arg(relax.join("run.toml"))
+            .arg("--out")
+            .arg(root.join("x")),
+        "the configuration is for a relax run (key protocol): run it with `spherojam relax`",
+    );
+    // Without the key (an earlier version's run.toml), the first line names the protocol.
+    let old: String = text
+        .lines()
+        .filter(|l| !l.starts_with("protocol ="))
+        .map(|l| l.to_string() + "\n")
+        .collect();
+    std::fs::write(relax.join("run.toml"), &old).unwrap();
+    let o = bin().arg("collect").arg(&relax).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let table = String::from_utf8(o.stdout).unwrap();
+    assert_eq!(table.lines().nth(1).unwrap().split(',').nth(1), Some("relax"));
+    // ... and resumes from a checkpoint whose configuration has no key either.
+    let mut ck = checkpoint::load(&relax).unwrap();
+    ck.config_toml = ck
+        .config_toml
+        .lines()
+        .filter(|l| !l.starts_with("protocol ="))
+        .map(|l| l.to_string() + "\n")
+        .collect();
+    ck.finished = false;
+    std::fs::remove_file(relax.join("summary.json")).unwrap();
+    checkpoint::save(&relax, &ck).unwrap();
+    let o = bin().args(["relax", "--quiet", "--resume"]).arg(&relax).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(relax.join("summary.json").exists());
+    // A file without the key and without the header runs with either command.
+    let plain = root.join("plain.toml");
+    std::fs::write(
+        &plain,
+        old.lines().filter(|l| !l.starts_with('#')).collect::<Vec<_>>().join("\n"),
+    )
+    .unwrap();
+    let st = bin()
+        .args(["shear", "--quiet", "--strain", "0.05", "--config"])
+        .arg(&plain)
+        .arg("--out")
+        .arg(root.join("y"))
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let _ = std::fs::remove_dir_all(&root);
+}

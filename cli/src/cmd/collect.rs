@@ -1,7 +1,7 @@
 //! `spherojam collect SWEEP_DIR... -o table.csv`: one row per run directory with its
 //! parameters and every summary mean and error, for pandas and for the fits.
 
-use crate::cmd::run::{RUN_TOML, header_protocol};
+use crate::cmd::run::{RUN_TOML, run_protocol};
 use crate::config::{RunConfig, parse_config};
 use crate::error::CliError;
 use spherojam_io::summary::{SUMMARY, Summary};
@@ -91,7 +91,8 @@ pub fn row(dir: &Path) -> Result<Option<String>, CliError> {
     let tp = dir.join(RUN_TOML);
     let text = std::fs::read_to_string(&tp)
         .map_err(|source| CliError::Read { path: tp.clone(), source })?;
-    let protocol = header_protocol(&text)
+    let c: RunConfig = parse_config(&text, &tp.display().to_string())?;
+    let protocol = run_protocol(&text, &c)
         .ok_or_else(|| {
             CliError::Input(format!(
                 "{}: not written by spherojam (no `# spherojam shear|relax run` header); remove the directory from {} or restore its run.toml",
@@ -106,7 +107,6 @@ pub fn row(dir: &Path) -> Result<Option<String>, CliError> {
             "run directory {name:?} has a comma, quote or line break in its name, which the CSV table cannot hold: rename it"
         )));
     }
-    let c: RunConfig = parse_config(&text, &tp.display().to_string())?;
     let s = Summary::read(&sp)?;
     let mut r = format!(
         "{name},{protocol},{},{},{},{},{},{},{},{},{},{}",

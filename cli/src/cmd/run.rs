@@ -80,12 +80,21 @@ fn utc_now() -> String {
     format!("{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z", rem / 3600, rem / 60 % 60, rem % 60)
 }
 
-/// The protocol named by the first line of a run.toml that spherojam wrote
-/// (`# spherojam shear run: ...`, see [`run_toml`]); `None` for any other file.
-pub fn header_protocol(text: &str) -> Option<Protocol> {
-    [Protocol::Shear, Protocol::Relax]
-        .into_iter()
-        .find(|p| text.starts_with(&format!("# spherojam {} run", p.name())))
+/// The protocol of a run.toml that spherojam wrote: its `protocol` key, or for files written
+/// before the key existed the first line (`# spherojam shear run: ...`, see [`run_toml`]);
+/// `None` for any other file.
+pub fn run_protocol(text: &str, cfg: &RunConfig) -> Option<Protocol> {
+    let named =
+        |name: &str| [Protocol::Shear, Protocol::Relax].into_iter().find(|p| p.name() == name);
+    if !text.starts_with("# spherojam ") {
+        return None;
+    }
+    match &cfg.protocol {
+        Some(p) => named(p),
+        None => [Protocol::Shear, Protocol::Relax]
+            .into_iter()
+            .find(|p| text.starts_with(&format!("# spherojam {} run", p.name()))),
+    }
 }
 
 fn run_toml(res: &Resolved, backend: &str) -> String {
@@ -184,7 +193,8 @@ pub fn run(protocol: Protocol, args: &RunArgs) -> Result<(), CliError> {
             let text = std::fs::read_to_string(&path)
                 .map_err(|source| CliError::Read { path: path.clone(), source })?;
             let other = if protocol == Protocol::Shear { Protocol::Relax } else { Protocol::Shear };
-            if header_protocol(&text) == Some(other) {
+            let cfg: RunConfig = parse_config(&text, &path.display().to_string())?;
+            if run_protocol(&text, &cfg) == Some(other) {
                 return Err(CliError::Input(format!(
                     "{} is a {} run: resume it with `spherojam {} --resume {}`",
                     dir.display(),
@@ -193,7 +203,8 @@ pub fn run(protocol: Protocol, args: &RunArgs) -> Result<(), CliError> {
                     dir.display()
                 )));
             }
-            let cfg: RunConfig = parse_config(&text, &path.display().to_string())?;
+            // Run directories of earlier versions have no protocol key.
+            let cfg = RunConfig { protocol: Some(protocol.name().into()), ..cfg };
             let mut res = cfg.validate(protocol)?;
             res.out = dir.clone();
             let ck = load_matching(&res, dir)?;
@@ -251,7 +262,13 @@ fn extended(res: &Resolved, args: &RunArgs, dir: &Path) -> Result<Resolved, CliE
 /// The newest checkpoint of `dir`, checked against the configuration.
 fn load_matching(res: &Resolved, dir: &Path) -> Result<Checkpoint, CliError> {
     let ck = checkpoint::load(dir)?;
-    if ck.config_toml != toml::to_string(&res.config).expect("config serialises") {
+    let mut old =
+        parse_config(&ck.config_toml, &dir.join(checkpoint::LATEST).display().to_string())?;
+    // Checkpoints written before run.toml had a protocol key.
+    if old.protocol.is_none() {
+        old.protocol.clone_from(&res.config.protocol);
+    }
+    if old != res.config {
         return Err(CliError::Input(format!(
             "{} does not match the configuration in its checkpoint: was run.toml edited? Restore it or rerun with --force",
             dir.join(RUN_TOML).display()
