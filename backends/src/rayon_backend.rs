@@ -23,8 +23,7 @@ use std::sync::Arc;
 pub const PARALLEL_MIN_PAIRS: usize = 4096;
 
 /// Below this many particles the integrator's loops and the list builds run on the calling
-/// thread (512 instead of 2048: at N = 1024 on 2 threads, native, rayon 1.17e6 -> 1.20e6 and
-/// rayon-simd 1.50e6 -> 1.62e6 particle-steps/s, one run each).
+/// thread (chosen by timing N = 1024 on 2 threads; see the README's benchmark section).
 pub const PARALLEL_MIN_PARTICLES: usize = 512;
 
 /// What the per-particle gather needs of an overlapping pair (the totals are summed in the
@@ -151,8 +150,7 @@ pub struct RayonBackend {
     serial: SerialBackend,
     spheroids: SpheroidFrames,
     ellipsoids: EllipsoidFrames,
-    results: Vec<Option<Gather>>,
-    incidence: Incidence,
+    gather: PairResults,
 }
 
 impl RayonBackend {
@@ -163,8 +161,7 @@ impl RayonBackend {
             serial: SerialBackend::new(),
             spheroids: SpheroidFrames::default(),
             ellipsoids: EllipsoidFrames::default(),
-            results: Vec::new(),
-            incidence: Incidence::default(),
+            gather: PairResults::default(),
         }
     }
 
@@ -189,16 +186,23 @@ impl RayonBackend {
     }
 }
 
+/// The per-pair results of a parallel pass and the incidence that gathers them per particle.
+#[derive(Debug, Default)]
+struct PairResults {
+    results: Vec<Option<Gather>>,
+    incidence: Incidence,
+}
+
 fn parallel_pairs<F: Frames + Sync>(
     frames: &F,
     sys: &System,
     state: &State,
     pairs: &mut [PairEntry],
-    results: &mut Vec<Option<Gather>>,
-    inc: &Incidence,
+    gather: &mut PairResults,
     out: &mut ForceOutput,
     which: Totals,
 ) -> ForceTotals {
+    let PairResults { results, incidence: inc } = gather;
     // Every slot is overwritten below, so the buffer is not cleared.
     results.resize(pairs.len(), None);
     let blocks: Vec<ForceTotals> = pairs
@@ -284,15 +288,15 @@ impl ForceBackend for RayonBackend {
             return self.serial.compute(sys, state, list, out, which);
         }
         let spheroids = sys.species.all_spheroids();
-        self.incidence.update(list, state.len());
-        let RayonBackend { exec, spheroids: sf, ellipsoids: ef, results, incidence, .. } = self;
+        self.gather.incidence.update(list, state.len());
+        let RayonBackend { exec, spheroids: sf, ellipsoids: ef, gather, .. } = self;
         exec.pool().install(|| {
             if spheroids {
                 par_prepare(sf, &sys.species, state);
-                parallel_pairs(&*sf, sys, state, list.pairs_mut(), results, incidence, out, which)
+                parallel_pairs(&*sf, sys, state, list.pairs_mut(), gather, out, which)
             } else {
                 par_prepare(ef, &sys.species, state);
-                parallel_pairs(&*ef, sys, state, list.pairs_mut(), results, incidence, out, which)
+                parallel_pairs(&*ef, sys, state, list.pairs_mut(), gather, out, which)
             }
         })
     }

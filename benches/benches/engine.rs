@@ -9,8 +9,8 @@
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use spherojam_backends::BackendKind;
-use spherojam_workloads::{Packing, bench_simulation, contact_pairs};
 use spherojam_core::contact::{ContactOptions, contact_spheroids};
+use spherojam_workloads::{Packing, bench_simulation, contact_pairs};
 use std::hint::black_box;
 
 fn sizes() -> Vec<usize> {

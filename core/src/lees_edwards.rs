@@ -17,7 +17,7 @@ pub enum BoxError {
     BadLength {
         /// `x`, `y` or `z`.
         axis: char,
-        /// The value.
+        /// The length given.
         value: Real,
     },
     /// The box is too small: two particles could touch through two images at once.

@@ -25,11 +25,11 @@ pub enum SimError {
     /// A parameter is out of range.
     #[error("{what} must be {range}, got {value}")]
     OutOfRange {
-        /// Which.
+        /// The parameter's name.
         what: &'static str,
-        /// Allowed range.
+        /// Its allowed range, in words.
         range: &'static str,
-        /// Value.
+        /// The value given.
         value: Real,
     },
     /// Overdamped dynamics needs reservoir dissipation.

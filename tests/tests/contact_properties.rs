@@ -18,7 +18,7 @@
 use proptest::prelude::*;
 use spherojam_core::contact::solve::MAX_ITERATIONS;
 use spherojam_core::contact::{
-    Contact, ContactOptions, EllipsoidFrame, SpheroidFrame, contact, contact_ellipsoids,
+    Body, Contact, ContactOptions, EllipsoidFrame, SpheroidFrame, contact, contact_ellipsoids,
     contact_spheroids,
 };
 use spherojam_core::{Ellipsoid, Mat3, Quat, Vec3};
@@ -37,7 +37,13 @@ struct Pair {
 
 impl Pair {
     fn eval(&self) -> Contact {
-        contact(&self.ra, self.qa, &self.sa, &self.rb, self.qb, &self.sb, 1.0, OPTS).unwrap()
+        contact(
+            &Body { pos: self.ra, quat: self.qa, shape: self.sa },
+            &Body { pos: self.rb, quat: self.qb, shape: self.sb },
+            1.0,
+            OPTS,
+        )
+        .unwrap()
     }
     fn general(&self) -> Contact {
         let a = EllipsoidFrame::new(&self.sa, &self.qa.to_matrix());

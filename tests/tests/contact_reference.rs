@@ -5,7 +5,7 @@
 
 use spherojam_core::Vec3;
 use spherojam_core::contact::{
-    Contact, ContactOptions, EllipsoidFrame, SpheroidFrame, contact, contact_ellipsoids,
+    Body, Contact, ContactOptions, EllipsoidFrame, SpheroidFrame, contact, contact_ellipsoids,
     contact_spheroids,
 };
 use spherojam_tests::{RefCase, public_cases};
@@ -71,7 +71,13 @@ fn every_public_case_passes_on_both_paths() {
         )
         .unwrap();
         bad.extend(check(case, &general, "general"));
-        let entry = contact(&a.r, a.q, &a.shape, &b.r, b.q, &b.shape, case.k_e, opts).unwrap();
+        let entry = contact(
+            &Body { pos: a.r, quat: a.q, shape: a.shape },
+            &Body { pos: b.r, quat: b.q, shape: b.shape },
+            case.k_e,
+            opts,
+        )
+        .unwrap();
         assert_eq!(entry, fast, "{}: the generic entry must take the spheroid path", case.id);
     }
     assert!(bad.is_empty(), "{} failures:\n{}", bad.len(), bad.join("\n"));
@@ -84,7 +90,12 @@ fn rejection_is_exact() {
     for case in public_cases() {
         let (a, b) = (&case.a, &case.b);
         let opts = ContactOptions { guess: None, reject_separated: true };
-        let got = contact(&a.r, a.q, &a.shape, &b.r, b.q, &b.shape, case.k_e, opts);
+        let got = contact(
+            &Body { pos: a.r, quat: a.q, shape: a.shape },
+            &Body { pos: b.r, quat: b.q, shape: b.shape },
+            case.k_e,
+            opts,
+        );
         match (case.expected.overlap, got) {
             (true, Some(c)) => assert!((c.mu - case.expected.mu).abs() < 1e-12, "{}", case.id),
             (false, None) => {}
@@ -100,9 +111,13 @@ fn rejection_is_exact() {
 fn kernel_is_at_float64_accuracy() {
     for case in public_cases() {
         let (a, b) = (&case.a, &case.b);
-        let c =
-            contact(&a.r, a.q, &a.shape, &b.r, b.q, &b.shape, case.k_e, ContactOptions::default())
-                .unwrap();
+        let c = contact(
+            &Body { pos: a.r, quat: a.q, shape: a.shape },
+            &Body { pos: b.r, quat: b.q, shape: b.shape },
+            case.k_e,
+            ContactOptions::default(),
+        )
+        .unwrap();
         let e = &case.expected;
         assert!((c.mu - e.mu).abs() <= 1e-14 * e.mu, "{}: mu {} vs {}", case.id, c.mu, e.mu);
         assert!(

@@ -69,7 +69,7 @@
 //!    relative velocities of all pairs are those before minus the affine flow's
 //!    (`1e-14`), `omega_z` rose by `gamma_dot / 2` exactly, and the shear rate is 0.
 
-use spherojam_core::contact::{ContactOptions, contact};
+use spherojam_core::contact::{self, ContactOptions, contact};
 use spherojam_core::force::{Dissipation, Model, SerialBackend, System};
 use spherojam_core::integrate::{DEFAULT_DT, Dynamics};
 use spherojam_core::lees_edwards::LeesEdwards;
@@ -275,7 +275,14 @@ fn spheroid_pair(dt: f64) -> Simulation {
     let dir = Vec3::new(1.0, 0.35, -0.2).normalize();
     let opts = ContactOptions { guess: None, reject_separated: false };
     // mu is homogeneous of degree 1 in the separation: scale it to touching.
-    let mu = contact(&ra, qa, &shape, &(ra + dir), qb, &shape, 1.0, opts).unwrap().mu;
+    let mu = contact(
+        &contact::Body { pos: ra, quat: qa, shape },
+        &contact::Body { pos: ra + dir, quat: qb, shape },
+        1.0,
+        opts,
+    )
+    .unwrap()
+    .mu;
     let rb = ra + dir / mu;
     let va = Vec3::new(0.01, -0.002, 0.001);
     let bodies = [

@@ -53,7 +53,7 @@
 //!
 //! The whole file takes about 20 s in release mode on one core.
 
-use spherojam_core::contact::{Contact, ContactOptions, contact};
+use spherojam_core::contact::{Body, Contact, ContactOptions, contact};
 use spherojam_core::force::{
     Dissipation, ForceBackend, ForceOutput, ForceTotals, Model, SerialBackend, System, Totals,
 };
@@ -105,12 +105,8 @@ fn pair_contact(sys: &System, state: &State, i: usize, j: usize) -> (Vec3, i32, 
     let (r, k) = sys.boxx.minimum_image(&(state.pos[j] - state.pos[i]));
     let shape = |p: usize| sys.species.species[state.species[p] as usize].shape;
     let c = contact(
-        &state.pos[i],
-        state.quat[i],
-        &shape(i),
-        &(state.pos[i] + r),
-        state.quat[j],
-        &shape(j),
+        &Body { pos: state.pos[i], quat: state.quat[i], shape: shape(i) },
+        &Body { pos: state.pos[i] + r, quat: state.quat[j], shape: shape(j) },
         sys.model.k_e,
         EXACT,
     )

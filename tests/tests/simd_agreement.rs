@@ -25,7 +25,6 @@
 
 use spherojam_backends::simd_backend::{simd_description, simd_pairs};
 use spherojam_backends::{BackendKind, RayonSimdBackend, SimdBackend};
-use spherojam_workloads::{Packing, bench_simulation, dense_pairs};
 use spherojam_core::contact::kernel::{self, SpheroidL};
 use spherojam_core::contact::lane::{Lane, LaneMask, Vec3L, f64x4, f64x8};
 use spherojam_core::contact::{Contact, ContactOptions, SpheroidFrame, contact_spheroids};
@@ -41,6 +40,7 @@ use spherojam_core::setup::{Mixture, sheared_mixture};
 use spherojam_core::simulation::Simulation;
 use spherojam_core::state::State;
 use spherojam_core::{Ellipsoid, Mat3, Vec3};
+use spherojam_workloads::{Packing, bench_simulation, dense_pairs};
 
 /// The stated relative tolerance.
 const TOL: f64 = 1e-12;

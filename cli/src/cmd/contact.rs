@@ -2,7 +2,7 @@
 
 use crate::error::CliError;
 use serde_json::{Map, Value, json};
-use spherojam_core::contact::{ContactOptions, contact};
+use spherojam_core::contact::{Body, ContactOptions, contact};
 use spherojam_core::{Ellipsoid, Quat, Vec3};
 use std::path::PathBuf;
 
@@ -15,13 +15,6 @@ pub struct ContactArgs {
     /// Output file (default: standard output). Written only when every case is valid.
     #[arg(short, long)]
     output: Option<PathBuf>,
-}
-
-/// One body of a case.
-struct Body {
-    r: Vec3,
-    q: Quat,
-    shape: Ellipsoid,
 }
 
 fn field<'a>(obj: &'a Value, key: &str, ctx: &str) -> Result<&'a Value, CliError> {
@@ -76,7 +69,7 @@ fn body(case: &Value, key: &str, id: &str) -> Result<Body, CliError> {
         Ellipsoid::spheroid(number(b, "R", &ctx)?, number(b, "alpha", &ctx)?)
     }
     .map_err(|e| CliError::Input(format!("{ctx}: {e}")))?;
-    Ok(Body { r: Vec3::from(r), q: Quat::from_array(q).normalized(), shape })
+    Ok(Body { pos: Vec3::from(r), quat: Quat::from_array(q).normalized(), shape })
 }
 
 fn vec_json(v: &Vec3) -> Value {
@@ -96,15 +89,15 @@ fn evaluate(case: &Value, index: usize) -> Result<(String, Value), CliError> {
     }
     let a = body(case, "A", &id)?;
     let b = body(case, "B", &id)?;
-    if (a.r - b.r).norm() == 0.0 {
+    if (a.pos - b.pos).norm() == 0.0 {
         return Err(CliError::Input(format!(
             "case {id}: the centres of A and B coincide; the contact is undefined"
         )));
     }
-    let c = contact(&a.r, a.q, &a.shape, &b.r, b.q, &b.shape, k_e, ContactOptions::default())
+    let c = contact(&a, &b, k_e, ContactOptions::default())
         .expect("a solve without rejection always returns a contact");
     let finite = [c.mu, c.lambda, c.energy].iter().all(|x| x.is_finite())
-        && [c.contact_point(&a.r), c.f_a, c.tau_a, c.f_b, c.tau_b]
+        && [c.contact_point(&a.pos), c.f_a, c.tau_a, c.f_b, c.tau_b]
             .iter()
             .all(|v| v.iter().all(|x| x.is_finite()));
     if !finite {
@@ -115,7 +108,7 @@ fn evaluate(case: &Value, index: usize) -> Result<(String, Value), CliError> {
     let computed = json!({
         "mu": c.mu,
         "lambda": c.lambda,
-        "r_C": vec_json(&c.contact_point(&a.r)),
+        "r_C": vec_json(&c.contact_point(&a.pos)),
         "V": c.energy,
         "f_A": vec_json(&c.f_a),
         "tau_A": vec_json(&c.tau_a),

@@ -187,27 +187,29 @@ pub fn contact_ellipsoids(
     Some(Contact::from_solution(r, &sol, lever_a, k_e))
 }
 
-/// Contact of two bodies given by centre, orientation and shape. Takes the spheroid fast path
-/// when both shapes are spheroids (`b == c`), the general path otherwise.
-pub fn contact(
-    r_a: &Vec3,
-    q_a: Quat,
-    shape_a: &Ellipsoid,
-    r_b: &Vec3,
-    q_b: Quat,
-    shape_b: &Ellipsoid,
-    k_e: Real,
-    opts: ContactOptions,
-) -> Option<Contact> {
-    let r = r_b - r_a;
-    if shape_a.is_spheroid() && shape_b.is_spheroid() {
-        let a = SpheroidFrame::new(shape_a, q_a.axis_x());
-        let b = SpheroidFrame::new(shape_b, q_b.axis_x());
-        contact_spheroids(&r, &a, &b, k_e, opts)
+/// A body in the world frame: centre, orientation (body to world) and shape.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Body {
+    /// Centre.
+    pub pos: Vec3,
+    /// Orientation, body to world.
+    pub quat: Quat,
+    /// Semi-axes along the body axes.
+    pub shape: Ellipsoid,
+}
+
+/// Contact of two bodies. Takes the spheroid fast path when both shapes are spheroids
+/// (`b == c`), the general path otherwise.
+pub fn contact(a: &Body, b: &Body, k_e: Real, opts: ContactOptions) -> Option<Contact> {
+    let r = b.pos - a.pos;
+    if a.shape.is_spheroid() && b.shape.is_spheroid() {
+        let fa = SpheroidFrame::new(&a.shape, a.quat.axis_x());
+        let fb = SpheroidFrame::new(&b.shape, b.quat.axis_x());
+        contact_spheroids(&r, &fa, &fb, k_e, opts)
     } else {
-        let a = EllipsoidFrame::new(shape_a, &q_a.to_matrix());
-        let b = EllipsoidFrame::new(shape_b, &q_b.to_matrix());
-        contact_ellipsoids(&r, &a, &b, k_e, opts)
+        let fa = EllipsoidFrame::new(&a.shape, &a.quat.to_matrix());
+        let fb = EllipsoidFrame::new(&b.shape, &b.quat.to_matrix());
+        contact_ellipsoids(&r, &fa, &fb, k_e, opts)
     }
 }
 
