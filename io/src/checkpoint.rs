@@ -47,6 +47,20 @@ pub struct Checkpoint {
 }
 
 impl Checkpoint {
+    /// A checkpoint of `snap` alone: no configuration, no output files, not finished (the
+    /// bench-state cache stores states this way).
+    pub fn of_snapshot(snap: Snapshot) -> Checkpoint {
+        Checkpoint {
+            config_toml: String::new(),
+            timeseries_len: 0,
+            snapshots_len: 0,
+            trajectory_len: 0,
+            contacts_len: 0,
+            finished: false,
+            snap,
+        }
+    }
+
     /// Checks that the snapshot fits a system of `n` particles of `species` species (a
     /// checkpoint with a valid checksum may still be another run's, or crafted): every index
     /// in range, every per-particle array of length `n`. `dir` names the run in the error.
@@ -363,34 +377,26 @@ mod tests {
 
     fn checkpoint(n: usize) -> Checkpoint {
         let v = Vec3::zeros();
-        Checkpoint {
-            config_toml: String::new(),
-            timeseries_len: 0,
-            snapshots_len: 0,
-            trajectory_len: 0,
-            contacts_len: 0,
-            finished: false,
-            snap: Snapshot {
-                state: State {
-                    pos: vec![v; n],
-                    vel: vec![v; n],
-                    quat: vec![Quat::IDENTITY; n],
-                    omega: vec![v; n],
-                    species: vec![0; n],
-                },
-                list: ListState {
-                    pairs: vec![PairEntry { i: 0, j: 1, lambda: 0.5, mu: 0.9 }],
-                    ref_pos: vec![v; n],
-                    ref_strain: 0.0,
-                },
-                step: 0,
-                time: 0.0,
-                shear_rate: 0.0,
-                strain_base: 0.0,
-                step_base: 0,
-                forces: None,
+        Checkpoint::of_snapshot(Snapshot {
+            state: State {
+                pos: vec![v; n],
+                vel: vec![v; n],
+                quat: vec![Quat::IDENTITY; n],
+                omega: vec![v; n],
+                species: vec![0; n],
             },
-        }
+            list: ListState {
+                pairs: vec![PairEntry { i: 0, j: 1, lambda: 0.5, mu: 0.9 }],
+                ref_pos: vec![v; n],
+                ref_strain: 0.0,
+            },
+            step: 0,
+            time: 0.0,
+            shear_rate: 0.0,
+            strain_base: 0.0,
+            step_base: 0,
+            forces: None,
+        })
     }
 
     /// A checkpoint whose checksum is valid but whose contents do not fit the run (another

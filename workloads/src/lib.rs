@@ -127,24 +127,16 @@ pub fn cache_dir() -> PathBuf {
 
 /// A bench state in the checkpoint codec of `spherojam-io` (the strain as `strain_base`).
 fn encode(state: &State, strain: f64) -> Vec<u8> {
-    checkpoint::encode(&Checkpoint {
-        config_toml: String::new(),
-        timeseries_len: 0,
-        snapshots_len: 0,
-        trajectory_len: 0,
-        contacts_len: 0,
-        finished: false,
-        snap: Snapshot {
-            state: state.clone(),
-            list: ListState { pairs: vec![], ref_pos: vec![], ref_strain: 0.0 },
-            step: 0,
-            time: 0.0,
-            shear_rate: BENCH_RATE,
-            strain_base: strain,
-            step_base: 0,
-            forces: None,
-        },
-    })
+    checkpoint::encode(&Checkpoint::of_snapshot(Snapshot {
+        state: state.clone(),
+        list: ListState { pairs: vec![], ref_pos: vec![], ref_strain: 0.0 },
+        step: 0,
+        time: 0.0,
+        shear_rate: BENCH_RATE,
+        strain_base: strain,
+        step_base: 0,
+        forces: None,
+    }))
 }
 
 fn decode(data: &[u8], path: &Path) -> Option<(State, f64)> {
