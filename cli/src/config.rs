@@ -403,7 +403,98 @@ impl RunConfig {
         }
         check("shear_rate", c.shear_rate)?;
         check("dt", c.dt)?;
-        let shear_steps = match (c.strain, c.steps) {
+        let shear_steps = self.shear_steps()?;
+        if protocol == Protocol::Relax && c.shear_rate == 0.0 {
+            return Err(range_err(
+                "shear_rate",
+                "> 0 for relax (the decay starts from a sheared state)",
+                c.shear_rate,
+            ));
+        }
+        let total_strain = shear_steps as f64 * c.shear_rate * c.dt;
+        let transient = c.transient.unwrap_or(0.2 * total_strain);
+        if !(transient.is_finite() && transient >= 0.0)
+            || (total_strain > 0.0 && transient >= total_strain)
+        {
+            return Err(range_err(
+                "transient",
+                &format!("in [0, {total_strain}) (the sheared strain)"),
+                transient,
+            ));
+        }
+        check("sample_every", c.sample_every as f64)?;
+        let checkpoint = self.checkpoint_every()?;
+        if c.backend != "auto" {
+            c.backend.parse::<spherojam_backends::BackendKind>().map_err(|e| {
+                CliError::Input(format!(
+                    "backend must be one of the compiled backends or auto: {e} (flag --backend, TOML key backend)"
+                ))
+            })?;
+        }
+        check("threads", c.threads as f64)?;
+        check("skin", c.skin)?;
+        if c.out.trim().is_empty() {
+            return Err(range_err("out", "a directory path", "\"\""));
+        }
+        if protocol == Protocol::Relax {
+            self.check_relax()?;
+        }
+        let mut mixture = self.mixture()?;
+        let model = Model { k_e: c.ke, k_d: c.kd, dissipation };
+        let (table, mut boxx, _) =
+            mixture.build(c.shear_rate).map_err(|e| CliError::Input(e.to_string()))?;
+        let mut c = c.clone();
+        let init = match &c.init {
+            Some(path) => {
+                let mut init = crate::init::read(Path::new(path))?;
+                let mut phi = init.check(&table)?;
+                if let Some(target) = c.init_phi {
+                    check("init_phi", target)?;
+                    init.rescale(phi, target, c.shear_rate);
+                    phi = init.check(&table)?;
+                }
+                (c.n, c.phi, mixture.n, mixture.phi) =
+                    (init.state.len(), phi, init.state.len(), phi);
+                boxx = init.boxx(c.shear_rate)?;
+                Some(std::sync::Arc::new(init))
+            }
+            None if c.init_phi.is_some() => {
+                return Err(CliError::Input("init_phi needs init (a state to compress)".into()));
+            }
+            None => None,
+        };
+        let cutoff = 2.0 * table.max_bounding_radius() + c.skin;
+        boxx.check_cutoff(cutoff, table.max_bounding_radius())
+            .map_err(|e| CliError::Input(e.to_string()))?;
+        let dt_max = max_stable_dt(&table, &model, dynamics);
+        if c.dt > dt_max {
+            return Err(CliError::Input(format!(
+                "dt = {} is unstable for k_e = {}, k_d = {} and the masses: use dt <= {dt_max:.4e}",
+                c.dt, c.ke, c.kd
+            )));
+        }
+        let out = PathBuf::from(&c.out);
+        Ok(Resolved {
+            config: RunConfig {
+                protocol: Some(protocol.name().into()),
+                transient: Some(transient),
+                ..c
+            },
+            protocol,
+            mixture,
+            model,
+            dynamics,
+            shear_steps,
+            checkpoint,
+            out,
+            init,
+        })
+    }
+
+    /// Steps of the sheared part, from `strain` (at `shear_rate` and `dt`) or `steps`.
+    fn shear_steps(&self) -> Result<u64, CliError> {
+        let c = self;
+        Ok(match (c.strain, c.steps) {
             (Some(_), Some(_)) => {
                 return Err(CliError::Input("give either strain or steps, not both".into()));
             }
@@ -435,27 +526,13 @@ impl RunConfig {
                 }
                 n
             }
-        };
-        if protocol == Protocol::Relax && c.shear_rate == 0.0 {
-            return Err(range_err(
-                "shear_rate",
-                "> 0 for relax (the decay starts from a sheared state)",
-                c.shear_rate,
-            ));
-        }
-        let total_strain = shear_steps as f64 * c.shear_rate * c.dt;
-        let transient = c.transient.unwrap_or(0.2 * total_strain);
-        if !(transient.is_finite() && transient >= 0.0)
-            || (total_strain > 0.0 && transient >= total_strain)
-        {
-            return Err(range_err(
-                "transient",
-                &format!("in [0, {total_strain}) (the sheared strain)"),
-                transient,
-            ));
-        }
-        check("sample_every", c.sample_every as f64)?;
-        let checkpoint = if let Some(d) = parse_duration(&c.checkpoint_every) {
+        })
+    }
+
+    /// The checkpoint interval: a wall-clock time, or a strain converted to steps.
+    fn checkpoint_every(&self) -> Result<CheckpointEvery, CliError> {
+        let c = self;
+        Ok(if let Some(d) = parse_duration(&c.checkpoint_every) {
             CheckpointEvery::Wall(d)
         } else {
             match c.checkpoint_every.parse::<f64>() {
@@ -471,38 +548,36 @@ impl RunConfig {
                     ));
                 }
             }
-        };
-        if c.backend != "auto" {
-            c.backend.parse::<spherojam_backends::BackendKind>().map_err(|e| {
-                CliError::Input(format!(
-                    "backend must be one of the compiled backends or auto: {e} (flag --backend, TOML key backend)"
-                ))
-            })?;
+        })
+    }
+
+    /// The keys that only `relax` reads.
+    fn check_relax(&self) -> Result<(), CliError> {
+        let c = self;
+        check("relax_p_stop", c.relax_p_stop)?;
+        check("relax_time_max", c.relax_time_max)?;
+        if c.relax_time_max / c.dt > MAX_STEPS {
+            return Err(range_err(
+                "relax_time_max",
+                &format!("at most {MAX_STEPS:e} steps of dt = {}", c.dt),
+                format!("{:e}", c.relax_time_max),
+            ));
         }
-        check("threads", c.threads as f64)?;
-        check("skin", c.skin)?;
-        if c.out.trim().is_empty() {
-            return Err(range_err("out", "a directory path", "\"\""));
+        check("fit_p_min", c.fit_p_min)?;
+        check("fit_p_max", c.fit_p_max)?;
+        if c.fit_p_min >= c.fit_p_max {
+            return Err(CliError::Input(format!(
+                "fit_p_min ({}) must be below fit_p_max ({})",
+                c.fit_p_min, c.fit_p_max
+            )));
         }
-        if protocol == Protocol::Relax {
-            check("relax_p_stop", c.relax_p_stop)?;
-            check("relax_time_max", c.relax_time_max)?;
-            if c.relax_time_max / c.dt > MAX_STEPS {
-                return Err(range_err(
-                    "relax_time_max",
-                    &format!("at most {MAX_STEPS:e} steps of dt = {}", c.dt),
-                    format!("{:e}", c.relax_time_max),
-                ));
-            }
-            check("fit_p_min", c.fit_p_min)?;
-            check("fit_p_max", c.fit_p_max)?;
-            if c.fit_p_min >= c.fit_p_max {
-                return Err(CliError::Input(format!(
-                    "fit_p_min ({}) must be below fit_p_max ({})",
-                    c.fit_p_min, c.fit_p_max
-                )));
-            }
-        }
+        Ok(())
+    }
+
+    /// The mixture: the true packing fraction (under `phi_convention`) and the shapes (from
+    /// alpha under `axes`, or given explicitly), the density.
+    fn mixture(&self) -> Result<Mixture, CliError> {
+        let c = self;
         // The true packing fraction the box is built for.
         let phi_true = match c.phi_convention.as_str() {
             "volume" => c.phi,
@@ -569,54 +644,6 @@ impl RunConfig {
                 ));
             }
         }
-        let model = Model { k_e: c.ke, k_d: c.kd, dissipation };
-        let (table, mut boxx, _) =
-            mixture.build(c.shear_rate).map_err(|e| CliError::Input(e.to_string()))?;
-        let mut c = c.clone();
-        let init = match &c.init {
-            Some(path) => {
-                let mut init = crate::init::read(Path::new(path))?;
-                let mut phi = init.check(&table)?;
-                if let Some(target) = c.init_phi {
-                    check("init_phi", target)?;
-                    init.rescale(phi, target, c.shear_rate);
-                    phi = init.check(&table)?;
-                }
-                (c.n, c.phi, mixture.n, mixture.phi) =
-                    (init.state.len(), phi, init.state.len(), phi);
-                boxx = init.boxx(c.shear_rate)?;
-                Some(std::sync::Arc::new(init))
-            }
-            None if c.init_phi.is_some() => {
-                return Err(CliError::Input("init_phi needs init (a state to compress)".into()));
-            }
-            None => None,
-        };
-        let cutoff = 2.0 * table.max_bounding_radius() + c.skin;
-        boxx.check_cutoff(cutoff, table.max_bounding_radius())
-            .map_err(|e| CliError::Input(e.to_string()))?;
-        let dt_max = max_stable_dt(&table, &model, dynamics);
-        if c.dt > dt_max {
-            return Err(CliError::Input(format!(
-                "dt = {} is unstable for k_e = {}, k_d = {} and the masses: use dt <= {dt_max:.4e}",
-                c.dt, c.ke, c.kd
-            )));
-        }
-        let out = PathBuf::from(&c.out);
-        Ok(Resolved {
-            config: RunConfig {
-                protocol: Some(protocol.name().into()),
-                transient: Some(transient),
-                ..c
-            },
-            protocol,
-            mixture,
-            model,
-            dynamics,
-            shear_steps,
-            checkpoint,
-            out,
-            init,
-        })
+        Ok(mixture)
     }
 }
