@@ -5,8 +5,8 @@
 //! `h' = -y^T Delta y`, `h'' = 2 (Delta y)^T G^-1 (Delta y)`, and for `F = l(1-l) h`,
 //! `F' = (1-2l) h + l(1-l) h'`, `F'' = -2h + 2(1-2l) h' + l(1-l) h''`.
 
+use super::common::{ContactOptions, PwSolution, bounding_spheres_apart, cold_guess, sym_inverse};
 use super::solve::{Eval, maximise};
-use super::{ContactOptions, PwSolution, bounding_spheres_apart, cold_guess, sym_inverse};
 use crate::math::{Mat3, Real, Vec3};
 use crate::shape::Ellipsoid;
 

@@ -21,8 +21,20 @@
 //! evaluation has the bits of the `f64` evaluation of pair `i`.
 
 use super::lane::{Lane, LaneMask, Mat3L, Vec3L};
-use super::solve::{MAX_ITERATIONS, STEP_TOLERANCE};
 use crate::math::Real;
+
+/// Hard bound on evaluations of `g`. Bisection alone reaches `2^-64` in 64 steps, so this is
+/// never the binding stop in practice.
+pub const MAX_ITERATIONS: u32 = 96;
+
+/// A Newton step below this size is taken and ends the iteration, without an evaluation to
+/// confirm it: near the root Newton's error squares each step (`e' ~ C e^2`), so the iterate
+/// after such a step is within about `C 1e-18` of the root. `mu` is stationary in `lambda`
+/// and is off by less still; the contact point and forces move with `lambda` itself, so for
+/// needles (large `C`) the spheroid and general paths can differ by ~1e-12 relative, the
+/// conditioning-scaled bound of `tests/contact_properties.rs`. (A warm start near the root
+/// usually stops earlier, at the certified first step of [`certify`].)
+pub(crate) const STEP_TOLERANCE: Real = 1e-9;
 
 /// One evaluation of `g` (a positive multiple of `F'`) per lane.
 #[derive(Clone, Copy, Debug)]

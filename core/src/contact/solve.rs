@@ -4,7 +4,7 @@
 //! `F'(0) = r^T B_A r > 0 > -r^T B_B r = F'(1)`. Each step keeps the bracket, takes the Newton
 //! step when it stays inside and shrinks the bracket fast enough, and bisects otherwise (the
 //! rule of Numerical Recipes' `rtsafe`). So the iteration never leaves `[0, 1]`, never
-//! produces NaN from finite input, and stops after at most [`MAX_ITERATIONS`] evaluations.
+//! produces NaN from finite input, and stops after at most [`kernel::MAX_ITERATIONS`] evaluations.
 //!
 //! The first evaluation of the spheroid path may end the iteration at once with a root
 //! certified by a bound on the Taylor polynomial of `g` ([`kernel::certify`]).
@@ -14,19 +14,6 @@
 
 use super::kernel::{self, EvalL};
 use crate::math::Real;
-
-/// Hard bound on evaluations of `g`. Bisection alone reaches `2^-64` in 64 steps, so this is
-/// never the binding stop in practice.
-pub const MAX_ITERATIONS: u32 = 96;
-
-/// A Newton step below this size is taken and ends the iteration, without an evaluation to
-/// confirm it: near the root Newton's error squares each step (`e' ~ C e^2`), so the iterate
-/// after such a step is within about `C 1e-18` of the root. `mu` is stationary in `lambda`
-/// and is off by less still; the contact point and forces move with `lambda` itself, so for
-/// needles (large `C`) the spheroid and general paths can differ by ~1e-12 relative, the
-/// conditioning-scaled bound of `tests/contact_properties.rs`. (A warm start near the root
-/// usually stops earlier, at the certified first step of [`kernel::certify`].)
-pub(crate) const STEP_TOLERANCE: Real = 1e-9;
 
 /// What one evaluation returns.
 #[derive(Clone, Copy, Debug)]

@@ -19,7 +19,7 @@
 //! The code is written once over lanes in [`super::kernel`] (`solve_spheroids`); the scalar
 //! path runs it on `f64` lanes, so the SIMD backends and the scalar kernel cannot drift apart.
 
-use super::ContactOptions;
+use super::common::ContactOptions;
 use super::kernel::SpheroidL;
 use super::lane::Vec3L;
 use crate::math::{Real, Vec3};
