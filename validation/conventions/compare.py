@@ -43,11 +43,12 @@ def groups(rs):
 def main():
     d = sys.argv[1]
     out = []
-    p = os.path.join(d, "prolate.csv")
-    if os.path.exists(p):
+    band = [r for f in ("prolate.csv", "prolate-1.1-1.2.csv") if os.path.exists(os.path.join(d, f))
+            for r in rows(os.path.join(d, f))]
+    if band:
         out += ["### Spheres and prolates against the seed's band (1.0 <= alpha <= 1.3)", "",
                 "| alpha | phi | z (this engine) | seed band | distance |", "| --- | --- | --- | --- | --- |"]
-        for (a, phi), rs in sorted(groups(rows(p)).items()):
+        for (a, phi), rs in sorted(groups(band).items()):
             m, e, n = z_over_seeds(rs)
             lo, hi = SEED["band"][phi]
             ref, ref_e = (lo + hi) / 2, (hi - lo) / 2
