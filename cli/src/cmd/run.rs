@@ -14,6 +14,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use spherojam_backends::BackendKind;
 use spherojam_core::force::{SerialBackend, System};
 use spherojam_core::neighbor::NeighborList;
+use spherojam_core::observe::Sample;
 use spherojam_core::setup::sheared_mixture;
 use spherojam_core::simulation::Simulation;
 use spherojam_io::checkpoint::{self, Checkpoint};
@@ -337,27 +338,152 @@ fn prepare_dir(dir: &Path, force: bool) -> Result<(), CliError> {
     })
 }
 
-/// Writes the snapshot of the current state: a frame of `snapshots.xyz` and of the GSD
-/// trajectory, and with `per_particle` their per-particle columns and the contact rows.
-fn snapshot(
-    sim: &mut Simulation,
-    sn: &mut BufWriter<File>,
-    traj: &mut Option<Trajectory>,
-    contacts: &mut Option<BufWriter<File>>,
+/// The output files of a run directory, open for appending: the time series, the snapshots and,
+/// on request, the GSD trajectory and the contact table.
+struct Outputs {
+    dir: PathBuf,
+    ts: BufWriter<File>,
+    sn: BufWriter<File>,
+    traj: Option<Trajectory>,
+    contacts: Option<BufWriter<File>>,
     per_particle: bool,
-    dir: &Path,
-) -> Result<(), CliError> {
-    let extra = per_particle.then(|| PerParticle::of(sim));
-    let (step, time) = (sim.step, sim.time);
-    sn.write_all(xyz::frame(&sim.sys, &sim.state, time, step, extra.as_ref()).as_bytes())
-        .map_err(werr(&dir.join(SNAPSHOTS)))?;
-    if let Some(t) = traj {
-        t.append(&sim.sys, &sim.state, step, time, extra.as_ref())?;
+}
+
+impl Outputs {
+    /// Creates the files of a new run (with their headers).
+    fn create(dir: &Path, c: &RunConfig) -> Result<Outputs, CliError> {
+        let create = |name: &str| {
+            let path = dir.join(name);
+            File::create(&path).map(BufWriter::new).map_err(werr(&path))
+        };
+        let mut ts = create(TIMESERIES)?;
+        TimeSeries::write_header(&mut ts).map_err(werr(&dir.join(TIMESERIES)))?;
+        let traj = match c.gsd {
+            true => Some(Trajectory::create(&dir.join(spherojam_io::gsd::FILE), c.per_particle)?),
+            false => None,
+        };
+        let contacts = match c.per_particle {
+            true => {
+                let mut f = create(CONTACTS)?;
+                writeln!(f, "{CONTACTS_HEADER}").map_err(werr(&dir.join(CONTACTS)))?;
+                Some(f)
+            }
+            false => None,
+        };
+        let sn = create(SNAPSHOTS)?;
+        Ok(Outputs { dir: dir.into(), ts, sn, traj, contacts, per_particle: c.per_particle })
     }
-    if let (Some(f), Some(e)) = (contacts, &extra) {
-        f.write_all(e.contact_rows(step).as_bytes()).map_err(werr(&dir.join(CONTACTS)))?;
+
+    /// Opens the files of a run resumed from `ck`, cut to the lengths it recorded; `sim`
+    /// (at the checkpoint's system) checks the GSD trajectory's frames.
+    fn resume(
+        dir: &Path,
+        c: &RunConfig,
+        ck: &Checkpoint,
+        sim: &Simulation,
+    ) -> Result<Outputs, CliError> {
+        let ts = open_append(&dir.join(TIMESERIES), ck.timeseries_len)?;
+        let sn = open_append(&dir.join(SNAPSHOTS), ck.snapshots_len)?;
+        let traj = match c.gsd {
+            true => Some(Trajectory::resume(
+                &dir.join(spherojam_io::gsd::FILE),
+                ck.trajectory_len,
+                &sim.sys,
+                &sim.state,
+                c.per_particle,
+            )?),
+            false => None,
+        };
+        let contacts = match c.per_particle {
+            true => Some(open_append(&dir.join(CONTACTS), ck.contacts_len)?),
+            false => None,
+        };
+        Ok(Outputs { dir: dir.into(), ts, sn, traj, contacts, per_particle: c.per_particle })
     }
-    Ok(())
+
+    fn err(&self, name: &str) -> impl Fn(std::io::Error) -> CliError + use<> {
+        werr_owned(self.dir.join(name))
+    }
+
+    /// Flushes every file; with `sync`, also to disk.
+    fn flush(&mut self, sync: bool) -> Result<(), CliError> {
+        let (e_ts, e_sn, e_ct) = (self.err(TIMESERIES), self.err(SNAPSHOTS), self.err(CONTACTS));
+        self.ts.flush().map_err(&e_ts)?;
+        self.sn.flush().map_err(&e_sn)?;
+        if sync {
+            self.ts.get_ref().sync_data().map_err(&e_ts)?;
+            self.sn.get_ref().sync_data().map_err(&e_sn)?;
+        }
+        if let Some(t) = &self.traj
+            && sync
+        {
+            t.sync()?;
+        }
+        if let Some(f) = &mut self.contacts {
+            f.flush().map_err(&e_ct)?;
+            if sync {
+                f.get_ref().sync_data().map_err(&e_ct)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Byte lengths of (time series, snapshots, trajectory frames, contacts) as written so far
+    /// (call after [`Outputs::flush`]).
+    fn lengths(&self) -> Result<(u64, u64, u64, u64), CliError> {
+        let len = |f: &BufWriter<File>, name: &str| {
+            f.get_ref().metadata().map(|m| m.len()).map_err(self.err(name))
+        };
+        let contacts = match &self.contacts {
+            Some(f) => len(f, CONTACTS)?,
+            None => 0,
+        };
+        let traj = self.traj.as_ref().map_or(0, Trajectory::data_end);
+        Ok((len(&self.ts, TIMESERIES)?, len(&self.sn, SNAPSHOTS)?, traj, contacts))
+    }
+
+    /// A checkpoint of `sim` with the given file lengths.
+    fn checkpoint(
+        config_toml: &str,
+        (ts, sn, traj, contacts): (u64, u64, u64, u64),
+        finished: bool,
+        sim: &Simulation,
+    ) -> Checkpoint {
+        Checkpoint {
+            config_toml: config_toml.into(),
+            timeseries_len: ts,
+            snapshots_len: sn,
+            trajectory_len: traj,
+            contacts_len: contacts,
+            finished,
+            snap: sim.snapshot(),
+        }
+    }
+
+    /// Writes one sample row.
+    fn sample(&mut self, s: &Sample) -> Result<(), CliError> {
+        TimeSeries::write_row(&mut self.ts, s).map_err(self.err(TIMESERIES))
+    }
+
+    /// Writes the present state as a snapshot frame (and GSD frame and contact rows).
+    fn snapshot(&mut self, sim: &mut Simulation) -> Result<(), CliError> {
+        let extra = self.per_particle.then(|| PerParticle::of(sim));
+        let (step, time) = (sim.step, sim.time);
+        let frame = xyz::frame(&sim.sys, &sim.state, time, step, extra.as_ref());
+        self.sn.write_all(frame.as_bytes()).map_err(self.err(SNAPSHOTS))?;
+        if let Some(t) = &mut self.traj {
+            t.append(&sim.sys, &sim.state, step, time, extra.as_ref())?;
+        }
+        if let (Some(f), Some(e)) = (&mut self.contacts, &extra) {
+            let e_ct = werr_owned(self.dir.join(CONTACTS));
+            f.write_all(e.contact_rows(step).as_bytes()).map_err(e_ct)?;
+        }
+        Ok(())
+    }
+}
+
+fn werr_owned(path: PathBuf) -> impl Fn(std::io::Error) -> CliError {
+    move |source| CliError::Write { path: path.clone(), source }
 }
 
 /// The simulation of a run at its start: the random state of its seed, or its `init` state.
@@ -419,13 +545,7 @@ fn execute(
     let mut sim = simulation(res)?;
     let backend = choose_backend(&mut sim, &c.backend, threads, quiet);
     let config_toml = toml::to_string(&res.config).expect("config serialises");
-    let ts_path: PathBuf = dir.join(TIMESERIES);
-    let sn_path: PathBuf = dir.join(SNAPSHOTS);
-    let gsd_path: PathBuf = dir.join(spherojam_io::gsd::FILE);
-    let mut traj: Option<Trajectory> = None;
-    let ct_path: PathBuf = dir.join(CONTACTS);
-    let mut contacts: Option<BufWriter<File>> = None;
-    let (mut ts, mut sn) = match resume {
+    let mut out = match resume {
         Some(mut ck) => {
             ck.check_fits(sim.state.len(), sim.sys.species.species.len(), dir)?;
             if extend {
@@ -452,38 +572,14 @@ fn execute(
                 }
                 return Ok(());
             }
-            let ts = open_append(&ts_path, ck.timeseries_len)?;
-            let sn = open_append(&sn_path, ck.snapshots_len)?;
-            if c.gsd {
-                traj = Some(Trajectory::resume(
-                    &gsd_path,
-                    ck.trajectory_len,
-                    &sim.sys,
-                    &sim.state,
-                    c.per_particle,
-                )?);
-            }
-            if c.per_particle {
-                contacts = Some(open_append(&ct_path, ck.contacts_len)?);
-            }
+            let out = Outputs::resume(dir, c, &ck, &sim)?;
             sim.restore(ck.snap);
-            (ts, sn)
+            out
         }
         None => {
             std::fs::write(dir.join(RUN_TOML), run_toml(res, backend))
                 .map_err(werr(&dir.join(RUN_TOML)))?;
-            let mut ts = BufWriter::new(File::create(&ts_path).map_err(werr(&ts_path))?);
-            TimeSeries::write_header(&mut ts).map_err(werr(&ts_path))?;
-            let sn = BufWriter::new(File::create(&sn_path).map_err(werr(&sn_path))?);
-            if c.gsd {
-                traj = Some(Trajectory::create(&gsd_path, c.per_particle)?);
-            }
-            if c.per_particle {
-                let mut f = BufWriter::new(File::create(&ct_path).map_err(werr(&ct_path))?);
-                writeln!(f, "{CONTACTS_HEADER}").map_err(werr(&ct_path))?;
-                contacts = Some(f);
-            }
-            (ts, sn)
+            Outputs::create(dir, c)?
         }
     };
     let relax = res.protocol == Protocol::Relax;
@@ -508,29 +604,8 @@ fn execute(
             CheckpointEvery::Wall(d) => last_ck_time.elapsed() >= d,
         };
         if (due || first) && !(first && step == last_ck_step && step != 0) {
-            ts.flush().map_err(werr(&ts_path))?;
-            sn.flush().map_err(werr(&sn_path))?;
-            ts.get_ref().sync_data().map_err(werr(&ts_path))?;
-            sn.get_ref().sync_data().map_err(werr(&sn_path))?;
-            if let Some(t) = &traj {
-                t.sync()?;
-            }
-            if let Some(f) = &mut contacts {
-                f.flush().map_err(werr(&ct_path))?;
-                f.get_ref().sync_data().map_err(werr(&ct_path))?;
-            }
-            let ck = Checkpoint {
-                config_toml: config_toml.clone(),
-                timeseries_len: ts.get_ref().metadata().map_err(werr(&ts_path))?.len(),
-                snapshots_len: sn.get_ref().metadata().map_err(werr(&sn_path))?.len(),
-                trajectory_len: traj.as_ref().map_or(0, Trajectory::data_end),
-                contacts_len: match &contacts {
-                    Some(f) => f.get_ref().metadata().map_err(werr(&ct_path))?.len(),
-                    None => 0,
-                },
-                finished: false,
-                snap: sim.snapshot(),
-            };
+            out.flush(true)?;
+            let ck = Outputs::checkpoint(&config_toml, out.lengths()?, false, &sim);
             checkpoint::save(dir, &ck)?;
             last_ck_step = step;
             last_ck_time = Instant::now();
@@ -541,60 +616,41 @@ fn execute(
         }
         let mut stop = step >= max_steps;
         if stop && step % c.sample_every != 0 {
-            ts.flush().map_err(werr(&ts_path))?;
-            ts_base = ts.get_ref().metadata().map_err(werr(&ts_path))?.len();
+            out.ts.flush().map_err(out.err(TIMESERIES))?;
+            ts_base = out.lengths()?.0;
         }
         if step % c.sample_every == 0 || stop {
             let s = sim.sample();
-            TimeSeries::write_row(&mut ts, &s).map_err(werr(&ts_path))?;
+            out.sample(&s)?;
             progress.update(step, s.strain, s.p());
             if relax && step > shear_steps && (s.p() < c.relax_p_stop || !s.p().is_finite()) {
                 stop = true;
             }
         }
         if c.snapshot_every > 0 && step % c.snapshot_every == 0 {
-            snapshot(&mut sim, &mut sn, &mut traj, &mut contacts, c.per_particle, dir)?;
+            out.snapshot(&mut sim)?;
         }
         if stop {
             break;
         }
         sim.step().map_err(fail)?;
     }
-    // The final state as the last frame (unless it was just written).
-    sn.flush().map_err(werr(&sn_path))?;
-    let sn_base = sn.get_ref().metadata().map_err(werr(&sn_path))?.len();
-    let traj_base = traj.as_ref().map_or(0, Trajectory::data_end);
-    let ct_base = match &mut contacts {
-        Some(f) => {
-            f.flush().map_err(werr(&ct_path))?;
-            f.get_ref().metadata().map_err(werr(&ct_path))?.len()
-        }
-        None => 0,
-    };
+    // The final state as the last frame (unless it was just written); the lengths without the
+    // closing row and frame that a longer run would not have written here (an extension cuts
+    // them off).
+    out.flush(false)?;
+    let (_, sn_base, traj_base, ct_base) = out.lengths()?;
     if c.snapshot_every == 0 || sim.step % c.snapshot_every != 0 {
-        snapshot(&mut sim, &mut sn, &mut traj, &mut contacts, c.per_particle, dir)?;
+        out.snapshot(&mut sim)?;
     }
-    if let Some(t) = &traj {
+    out.flush(false)?;
+    if let Some(t) = &out.traj {
         t.sync()?;
     }
-    if let Some(f) = &mut contacts {
-        f.flush().map_err(werr(&ct_path))?;
-    }
-    ts.flush().map_err(werr(&ts_path))?;
-    sn.flush().map_err(werr(&sn_path))?;
     progress.finish();
-    // The lengths without the closing row and frame that a longer run would not have written
-    // here (an extension cuts them off).
-    let ts_len = std::fs::metadata(&ts_path).map_err(werr(&ts_path))?.len();
-    let ck = Checkpoint {
-        config_toml,
-        timeseries_len: if ts_base > 0 { ts_base } else { ts_len },
-        snapshots_len: sn_base,
-        trajectory_len: traj_base,
-        contacts_len: ct_base,
-        finished: true,
-        snap: sim.snapshot(),
-    };
+    let ts_len = out.lengths()?.0;
+    let lengths = (if ts_base > 0 { ts_base } else { ts_len }, sn_base, traj_base, ct_base);
+    let ck = Outputs::checkpoint(&config_toml, lengths, true, &sim);
     checkpoint::save(dir, &ck)?;
     write_summary(res, dir)?;
     if !quiet {
