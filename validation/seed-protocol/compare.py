@@ -1,0 +1,108 @@
+#!/usr/bin/env python3
+"""The seed-protocol experiments against the seed's numbers (validation/seed-figures.md).
+
+usage: compare.py DIR  (DIR holds collapse-1.0.json from `spherojam collapse` and
+orientation-1.3.csv from `spherojam collect`); prints Markdown tables.
+
+Collapse (section 1): phi_J and beta of the fit against the seed's, with the fit's errors (refits
+on data redrawn from their errors) and the seed's.
+
+Orientation (section 4): O_k(phi) and the O_0 peak at alpha = 1.3, gamma_dot = 1e-4. Each O_k is the mean over seeds, its error the larger of the standard error over seeds and the mean
+block error. The seed gives no error bars for O_k: its values carry the reading error of its figure,
+0.002 (about 0.5 % of the axis span, rounded up); the peak position the half spacing of the seed's
+densities near it, 0.0025. The peak is the vertex of the parabola through the three highest means
+of O_0, its errors from redrawing those means from their errors (2000 draws, seed 1). A check
+passes within K = 2 combined errors, the rule of report.py.
+"""
+import csv
+import json
+import math
+import os
+import random
+import sys
+
+SEED = {0.52: (0.373, 0.308, 0.319), 0.625: (0.531, 0.226, 0.243), 0.645: (0.529, 0.256, 0.215),
+        0.705: (0.425, 0.318, 0.257), 0.765: (0.412, 0.322, 0.266)}
+PEAK = (0.541, 0.640)
+READ, POS, K = 0.002, 0.0025, 2.0
+
+
+def mean_err(rows, q):
+    v = [r[q] for r in rows]
+    m = sum(v) / len(v)
+    sem = math.sqrt(sum((x - m) ** 2 for x in v) / (len(v) - 1) / len(v)) if len(v) > 1 else 0.0
+    blk = sum(r[q + "_err"] for r in rows) / len(rows)
+    return m, max(sem, blk)
+
+
+def vertex(p):
+    (x0, y0), (x1, y1), (x2, y2) = p
+    d = (x0 - x1) * (x0 - x2) * (x1 - x2)
+    a = (x2 * (y1 - y0) + x1 * (y0 - y2) + x0 * (y2 - y1)) / d
+    b = (x2 * x2 * (y0 - y1) + x1 * x1 * (y2 - y0) + x0 * x0 * (y1 - y2)) / d
+    c = (x1 * x2 * (x1 - x2) * y0 + x2 * x0 * (x2 - x0) * y1 + x0 * x1 * (x0 - x1) * y2) / d
+    if a >= 0:
+        return None
+    xv = -b / (2 * a)
+    return c - b * b / (4 * a), xv
+
+
+def line(name, exp, eerr, got, gerr):
+    d = abs(got - exp) / math.hypot(eerr, gerr)
+    return f"| {name} | {exp:.4g} ± {eerr:.2g} | {got:.4g} ± {gerr:.2g} | {d:.1f} | {'pass' if d <= K else 'FAIL'} |"
+
+
+def collapse(path):
+    c = json.load(open(path))
+    pj, b, st = c["phi_J"], c["beta"], c["stats"]
+    return ["| check | seed | this engine | distance | result |", "| --- | --- | --- | --- | --- |",
+            line("phi_J, alpha = 1", 0.6370, 0.0017, pj["value"], pj["error"]),
+            line("beta, alpha = 1", 2.40, 0.30, b["value"], b["error"]),
+            "", f"chi2/dof {st['chi2_per_dof']:.2f}, {st['points']} points."]
+
+
+def orientation(path):
+    rows = [{k: (float(v) if k not in ("dir", "protocol", "dissipation", "dynamics") else v)
+             for k, v in r.items()} for r in csv.DictReader(open(path))]
+    by = {}
+    for r in rows:
+        by.setdefault(round(r["phi"], 6), []).append(r)
+    phis = sorted(by)
+    out = ["| phi | seeds | O_0 | O_1 | O_2 | z |", "| --- | --- | --- | --- | --- | --- |"]
+    o0 = {}
+    for phi in phis:
+        cells = [mean_err(by[phi], q) for q in ("o_flow", "o_gradient", "o_vorticity", "z")]
+        o0[phi] = cells[0]
+        out.append(f"| {phi:g} | {len(by[phi])} | " + " | ".join(f"{m:.3f} ± {e:.3f}" for m, e in cells) + " |")
+    checks = ["| check | seed | this engine | distance | result |", "| --- | --- | --- | --- | --- |"]
+    for phi, vals in SEED.items():
+        if phi not in by:
+            continue
+        for k, q in enumerate(("o_flow", "o_gradient", "o_vorticity")):
+            m, e = mean_err(by[phi], q)
+            checks.append(line(f"O_{k} at phi = {phi:g}", vals[k], READ, m, e))
+    top = sorted(sorted(o0, key=lambda p: -o0[p][0])[:3])
+    best = vertex([(p, o0[p][0]) for p in top])
+    if best:
+        rng = random.Random(1)
+        draws = [vertex([(p, o0[p][0] + o0[p][1] * rng.gauss(0, 1)) for p in top]) for _ in range(2000)]
+        draws = [d for d in draws if d and top[0] <= d[1] <= top[-1]]
+        sd = lambda v: math.sqrt(sum((x - sum(v) / len(v)) ** 2 for x in v) / (len(v) - 1))
+        checks.append(line("O_0 peak height", PEAK[0], READ, best[0], sd([d[0] for d in draws])))
+        checks.append(line("O_0 peak position phi", PEAK[1], POS, best[1], sd([d[1] for d in draws])))
+        checks.append(f"\nParabola through phi = {', '.join(f'{p:g}' for p in top)}; {len(draws)} of 2000 redraws kept a maximum inside them.")
+    return out + [""] + checks
+
+
+def main():
+    d = sys.argv[1]
+    out = []
+    if os.path.exists(os.path.join(d, "collapse-1.0.json")):
+        out += ["### Collapse of p, alpha = 1 (seed-figures.md section 1)", ""] + collapse(os.path.join(d, "collapse-1.0.json")) + [""]
+    if os.path.exists(os.path.join(d, "orientation-1.3.csv")):
+        out += ["### Orientation, alpha = 1.3, gamma_dot = 1e-4 (seed-figures.md section 4)", ""] + orientation(os.path.join(d, "orientation-1.3.csv")) + [""]
+    print("\n".join(out))
+
+
+if __name__ == "__main__":
+    main()
