@@ -9,8 +9,8 @@ on data redrawn from their errors) and the seed's.
 
 Orientation (section 4): O_k(phi) and the O_0 peak at alpha = 1.3, gamma_dot = 1e-4. Each O_k is the mean over seeds, its error the larger of the standard error over seeds and the mean
 block error. The seed gives no error bars for O_k: its values carry the reading error of its figure,
-0.002 (about 0.5 % of the axis span, rounded up); the peak position the half spacing of the seed's
-densities near it, 0.0025. The peak is the vertex of the parabola through the three highest means
+0.002 (about 0.5 % of the axis span, rounded up); the peak's height and position carry the errors
+of validation/report.py, 0.003 and 0.005. The peak is the vertex of the parabola through the three highest means
 of O_0, its errors from redrawing those means from their errors (2000 draws, seed 1). A check
 passes within K = 2 combined errors, the rule of report.py.
 """
@@ -24,7 +24,9 @@ import sys
 SEED = {0.52: (0.373, 0.308, 0.319), 0.625: (0.531, 0.226, 0.243), 0.645: (0.529, 0.256, 0.215),
         0.705: (0.425, 0.318, 0.257), 0.765: (0.412, 0.322, 0.266)}
 PEAK = (0.541, 0.640)
-READ, POS, K = 0.002, 0.0025, 2.0
+READ, K = 0.002, 2.0
+# The peak's errors are those fixed in validation/report.py (SEED) before any of these runs.
+PEAK_ERR, POS = 0.003, 0.005
 
 
 def mean_err(rows, q):
@@ -88,7 +90,7 @@ def orientation(path):
         draws = [vertex([(p, o0[p][0] + o0[p][1] * rng.gauss(0, 1)) for p in top]) for _ in range(2000)]
         draws = [d for d in draws if d and top[0] <= d[1] <= top[-1]]
         sd = lambda v: math.sqrt(sum((x - sum(v) / len(v)) ** 2 for x in v) / (len(v) - 1))
-        checks.append(line("O_0 peak height", PEAK[0], READ, best[0], sd([d[0] for d in draws])))
+        checks.append(line("O_0 peak height", PEAK[0], PEAK_ERR, best[0], sd([d[0] for d in draws])))
         checks.append(line("O_0 peak position phi", PEAK[1], POS, best[1], sd([d[1] for d in draws])))
         checks.append(f"\nParabola through phi = {', '.join(f'{p:g}' for p in top)}; {len(draws)} of 2000 redraws kept a maximum inside them.")
     return out + [""] + checks
