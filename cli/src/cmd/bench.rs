@@ -5,7 +5,7 @@
 //! evaluations per candidate and per vector, idle lanes), list rebuilds per 1000 steps, and
 //! the time of a step split into force evaluation, list upkeep and the integrator.
 //!
-//! States are the cached sheared steady states of `spherojam-benches` (prolate, alpha = 1.3,
+//! States are the cached sheared steady states of `spherojam-workloads` (prolate, alpha = 1.3,
 //! phi = 0.66, CD, gamma_dot = 1e-4), generated on first use under the cache directory (`SPHEROJAM_CACHE`, else
 //! `$XDG_CACHE_HOME/spherojam` or `~/.cache/spherojam`).
 
