@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """The seed-protocol experiments against the seed's numbers (validation/seed-figures.md).
 
-usage: compare.py DIR  (DIR holds collapse-1.0.json from `spherojam collapse` and
+usage: compare.py DIR  (DIR holds collapse-1.0.json and collapse-1.3.json from `spherojam collapse` and
 orientation-1.3.csv from `spherojam collect`); prints Markdown tables.
 
 Collapse (section 1): phi_J and beta of the fit against the seed's, with the fit's errors (refits
@@ -54,12 +54,17 @@ def line(name, exp, eerr, got, gerr):
     return f"| {name} | {exp:.4g} ± {eerr:.2g} | {got:.4g} ± {gerr:.2g} | {d:.1f} | {'pass' if d <= K else 'FAIL'} |"
 
 
-def collapse(path):
+# The seed's collapse results (seed-figures.md section 1): alpha -> (phi_J, error, beta, error).
+COLLAPSE = {"1.0": (0.6370, 0.0017, 2.40, 0.30), "1.3": (0.7139, 0.0017, 3.89, 0.20)}
+
+
+def collapse(path, a):
     c = json.load(open(path))
     pj, b, st = c["phi_J"], c["beta"], c["stats"]
+    e = COLLAPSE[a]
     return ["| check | seed | this engine | distance | result |", "| --- | --- | --- | --- | --- |",
-            line("phi_J, alpha = 1", 0.6370, 0.0017, pj["value"], pj["error"]),
-            line("beta, alpha = 1", 2.40, 0.30, b["value"], b["error"]),
+            line(f"phi_J, alpha = {a}", e[0], e[1], pj["value"], pj["error"]),
+            line(f"beta, alpha = {a}", e[2], e[3], b["value"], b["error"]),
             "", f"chi2/dof {st['chi2_per_dof']:.2f}, {st['points']} points."]
 
 
@@ -99,8 +104,9 @@ def orientation(path):
 def main():
     d = sys.argv[1]
     out = []
-    if os.path.exists(os.path.join(d, "collapse-1.0.json")):
-        out += ["### Collapse of p, alpha = 1 (seed-figures.md section 1)", ""] + collapse(os.path.join(d, "collapse-1.0.json")) + [""]
+    for a in COLLAPSE:
+        if os.path.exists(os.path.join(d, f"collapse-{a}.json")):
+            out += [f"### Collapse of p, alpha = {a} (seed-figures.md section 1)", ""] + collapse(os.path.join(d, f"collapse-{a}.json"), a) + [""]
     if os.path.exists(os.path.join(d, "orientation-1.3.csv")):
         out += ["### Orientation, alpha = 1.3, gamma_dot = 1e-4 (seed-figures.md section 4)", ""] + orientation(os.path.join(d, "orientation-1.3.csv")) + [""]
     print("\n".join(out))
