@@ -51,7 +51,7 @@ def compare(check, quantity, expected, measured, gating=False):
 
 
 def gating(check, quantity, expected, measured, passed):
-    add(check, quantity, expected, measured, passed, None, True)
+    add(check, quantity, expected, measured, passed, distance=None, gating=True)
 
 
 def table(name):
