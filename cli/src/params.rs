@@ -4,7 +4,7 @@
 //! range checks and their messages ([`check`], [`range_err`]), the conflicts of `--resume`,
 //! and `spherojam config --print-default` ([`default_toml`]). A flag is the key with dashes.
 
-use crate::config::{DEFAULT_STRAIN, RunConfig};
+use crate::config::RunConfig;
 use crate::error::CliError;
 
 /// The values a parameter may take.
@@ -324,13 +324,13 @@ pub fn default_toml() -> String {
         };
         out += &format!("{line:<24} {note}\n");
     }
-    debug_assert_eq!(DEFAULT_STRAIN.to_string(), param("strain").unset);
     out
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::config::DEFAULT_STRAIN;
     use clap::{CommandFactory, Parser};
 
     #[derive(Parser)]
@@ -387,6 +387,8 @@ mod tests {
         flags.sort();
         table_flags.sort();
         assert_eq!(flags, table_flags);
+        // The strain's default in words is the one `resolve` applies.
+        assert_eq!(DEFAULT_STRAIN.to_string(), param("strain").unset);
         let phi = shear.get_arguments().find(|a| a.get_id() == "phi").unwrap();
         assert_eq!(
             phi.get_help().unwrap().to_string(),
