@@ -7,7 +7,7 @@
 use spherojam_analysis::{BlockEstimate, block_average, line_fit};
 use spherojam_core::Mat3;
 use spherojam_core::observe::largest_eigen;
-use spherojam_io::summary::{Estimate, Nematic, Relaxation, SteadyState, Summary, Value};
+use spherojam_io::summary::{Estimate, Nematic, Quantity, Relaxation, SteadyState, Summary};
 use spherojam_io::table::TimeSeries;
 
 fn est(e: &BlockEstimate) -> Estimate {
@@ -108,7 +108,7 @@ pub fn summarize(
         };
         match line_fit(&x, &y) {
             Some(f) if f.slope < 0.0 => {
-                r.tau = Some(Value {
+                r.tau = Some(Quantity {
                     error: f.slope_error / (f.slope * f.slope),
                     mean: -1.0 / f.slope,
                 });
@@ -131,7 +131,7 @@ pub fn summarize(
             let (e, de, s, ds) = (e.mean, e.error, s.mean, s.error);
             let td = 2.0 * e / (s * gamma);
             let err = td * ((de / e).powi(2) + (ds / s).powi(2)).sqrt();
-            r.tau_diss = Some(Value { error: err, mean: td });
+            r.tau_diss = Some(Quantity { error: err, mean: td });
         }
         relaxation = Some(r);
     }

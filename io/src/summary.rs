@@ -48,11 +48,11 @@ pub struct Nematic {
 
 /// A value with an error (no blocks: from a fit or propagated).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Value {
+pub struct Quantity {
     /// Standard error.
     #[serde(deserialize_with = "nan_for_null")]
     pub error: f64,
-    /// Value.
+    /// The value.
     #[serde(deserialize_with = "nan_for_null")]
     pub mean: f64,
 }
@@ -179,10 +179,10 @@ pub struct Relaxation {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub r_squared: Option<f64>,
     /// Relaxation time `-1 / slope` (`t0`), `null` without a fit.
-    pub tau: Option<Value>,
+    pub tau: Option<Quantity>,
     /// `tau_diss = 2 E / (sigma gamma_dot)` of the sheared part (`t0`).
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub tau_diss: Option<Value>,
+    pub tau_diss: Option<Quantity>,
 }
 
 /// The whole of `summary.json`.
