@@ -105,8 +105,14 @@ def main():
     d = sys.argv[1]
     out = []
     for a in COLLAPSE:
+        title = [f"### Collapse of p, alpha = {a} (seed-figures.md section 1)", ""]
         if os.path.exists(os.path.join(d, f"collapse-{a}.json")):
-            out += [f"### Collapse of p, alpha = {a} (seed-figures.md section 1)", ""] + collapse(os.path.join(d, f"collapse-{a}.json"), a) + [""]
+            out += title + collapse(os.path.join(d, f"collapse-{a}.json"), a) + [""]
+        elif os.path.exists(os.path.join(d, f"collapse-{a}.failed")):
+            e = COLLAPSE[a]
+            msg = open(os.path.join(d, f"collapse-{a}.failed")).read().strip()
+            out += title + ["| check | seed | this engine | distance | result |", "| --- | --- | --- | --- | --- |",
+                            f"| phi_J and beta, alpha = {a} | {e[0]} ± {e[1]}, {e[2]} ± {e[3]} | no fit: {msg} | | FAIL |", ""]
     if os.path.exists(os.path.join(d, "orientation-1.3.csv")):
         out += ["### Orientation, alpha = 1.3, gamma_dot = 1e-4 (seed-figures.md section 4)", ""] + orientation(os.path.join(d, "orientation-1.3.csv")) + [""]
     print("\n".join(out))
