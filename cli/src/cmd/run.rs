@@ -110,8 +110,9 @@ fn run_toml(res: &Resolved, backend: &str) -> String {
     )
 }
 
-fn werr(path: &Path) -> impl Fn(std::io::Error) -> CliError + '_ {
-    move |source| CliError::Write { path: path.to_path_buf(), source }
+fn werr(path: &Path) -> impl Fn(std::io::Error) -> CliError + use<> {
+    let path = path.to_path_buf();
+    move |source| CliError::Write { path: path.clone(), source }
 }
 
 fn open_append(path: &Path, len: u64) -> Result<BufWriter<File>, CliError> {
@@ -402,7 +403,7 @@ impl Outputs {
     }
 
     fn err(&self, name: &str) -> impl Fn(std::io::Error) -> CliError + use<> {
-        werr_owned(self.dir.join(name))
+        werr(&self.dir.join(name))
     }
 
     /// Flushes every file; with `sync`, also to disk.
@@ -475,15 +476,11 @@ impl Outputs {
             t.append(&sim.sys, &sim.state, step, time, extra.as_ref())?;
         }
         if let (Some(f), Some(e)) = (&mut self.contacts, &extra) {
-            let e_ct = werr_owned(self.dir.join(CONTACTS));
+            let e_ct = werr(&self.dir.join(CONTACTS));
             f.write_all(e.contact_rows(step).as_bytes()).map_err(e_ct)?;
         }
         Ok(())
     }
-}
-
-fn werr_owned(path: PathBuf) -> impl Fn(std::io::Error) -> CliError {
-    move |source| CliError::Write { path: path.clone(), source }
 }
 
 /// The simulation of a run at its start: the random state of its seed, or its `init` state.
