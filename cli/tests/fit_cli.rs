@@ -171,6 +171,62 @@ fn relaxation_fit_recovers_a_power_law() {
     assert!(dir.join("tau.png").exists());
 }
 
+/// `mapping` fits `eta_p = A (phi_J - phi + c E^w)^(-beta)` back from a synthetic table with
+/// points above phi_J; a start (`--c`, `--w-start`) that leaves a row outside the model's
+/// domain is a one-line error with exit code 2, the seed's figure values start it inside.
+#[test]
+fn mapping_recovers_known_parameters_from_the_given_start() {
+    let dir = scratch("mapping");
+    let mut rng = Xoshiro256pp::new(9);
+    let (phi_j, c, w, beta, a) = (0.71, 1.9, 0.48, 4.0, 2e-6);
+    let mut text = header() + "\n";
+    for k in 0..7 {
+        let phi = 0.66 + 0.01 * k as f64;
+        for g in [1e-5, 3e-5, 1e-4, 3e-4, 1e-3] {
+            let e = f64::powf(g, 0.7) / 10.0;
+            let eta = a * (phi_j - phi + c * e.powf(w)).powf(-beta);
+            let noisy = eta * (1.0 + 0.01 * gauss(&mut rng));
+            let set = [
+                ("phi", phi),
+                ("shear_rate", g),
+                ("alpha", 1.3),
+                ("energy", e),
+                ("eta_p", noisy),
+                ("eta_p_err", 0.01 * eta),
+            ];
+            text += &(row("shear", &set) + "\n");
+        }
+    }
+    let table = dir.join("table.csv");
+    std::fs::write(&table, text).unwrap();
+    let fit = |start: &[&str]| {
+        let json = dir.join("mapping.json");
+        let _ = std::fs::remove_file(&json);
+        let o = bin()
+            .arg("mapping")
+            .arg(&table)
+            .args(["--phi-j", "0.71", "--beta", "4", "--refits", "100", "--json"])
+            .arg(&json)
+            .args(start)
+            .output()
+            .unwrap();
+        (o, json)
+    };
+    // The default start (c = 1, w = 0.5) puts the rows at phi = 0.72 outside the domain.
+    let (o, json) = fit(&[]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("outside the model's domain") && err.lines().count() == 1, "{err}");
+    assert!(!json.exists());
+    let (o, json) = fit(&["--c", "1.9", "--w-start", "0.48"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    for (k, truth) in [("phi_J", phi_j), ("c", c), ("w", w), ("beta", beta)] {
+        let (val, err) = (v[k]["value"].as_f64().unwrap(), v[k]["error"].as_f64().unwrap());
+        assert!((val - truth).abs() <= 3.0 * err && err > 0.0, "{k}: {val} +- {err} vs {truth}");
+    }
+}
+
 #[test]
 fn bad_tables_are_one_line_errors() {
     let dir = scratch("bad");

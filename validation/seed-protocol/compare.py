@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
 """The seed-protocol experiments against the seed's numbers (validation/seed-figures.md).
 
-usage: compare.py DIR  (DIR holds collapse-1.0.json and collapse-1.3.json from `spherojam collapse` and
-orientation-1.3.csv from `spherojam collect`); prints Markdown tables.
+usage: compare.py DIR  (DIR holds collapse-1.0.json and collapse-1.3.json from `spherojam collapse`,
+mapping-1.3.json from `spherojam mapping` and orientation-1.3.csv from `spherojam collect`); prints
+Markdown tables.
 
 Collapse (section 1): phi_J and beta of the fit against the seed's, with the fit's errors (refits
 on data redrawn from their errors) and the seed's.
@@ -68,6 +69,23 @@ def collapse(path, a):
             "", f"chi2/dof {st['chi2_per_dof']:.2f}, {st['points']} points."]
 
 
+# The seed's mapping at alpha = 1.3 (seed-figures.md section 2): phi_J and beta with errors; c and
+# w are the labels of its figure, chosen graphically, without errors (compared, not checked).
+MAPPING = (0.71, 0.002, 4.0, 0.2, 1.9, 0.48)
+
+
+def mapping(path):
+    m = json.load(open(path))
+    e, st = MAPPING, m["stats"]
+    est = lambda k: f"{m[k]['value']:.4g} ± {m[k]['error']:.2g}"
+    return ["| check | seed | this engine | distance | result |", "| --- | --- | --- | --- | --- |",
+            line("phi_J, alpha = 1.3", e[0], e[1], m["phi_J"]["value"], m["phi_J"]["error"]),
+            line("beta, alpha = 1.3", e[2], e[3], m["beta"]["value"], m["beta"]["error"]),
+            f"| c (no error given) | {e[4]} | {est('c')} | | not a check |",
+            f"| w (no error given) | {e[5]} | {est('w')} | | not a check |",
+            "", f"A = {est('A')}; chi2/dof {st['chi2_per_dof']:.2f}, {st['points']} points."]
+
+
 def orientation(path):
     rows = [{k: (float(v) if k not in ("dir", "protocol", "dissipation", "dynamics") else v)
              for k, v in r.items()} for r in csv.DictReader(open(path))]
@@ -113,6 +131,8 @@ def main():
             msg = open(os.path.join(d, f"collapse-{a}.failed")).read().strip()
             out += title + ["| check | seed | this engine | distance | result |", "| --- | --- | --- | --- | --- |",
                             f"| phi_J and beta, alpha = {a} | {e[0]} ± {e[1]}, {e[2]} ± {e[3]} | no fit: {msg} | | FAIL |", ""]
+    if os.path.exists(os.path.join(d, "mapping-1.3.json")):
+        out += ["### Soft-to-hard mapping, alpha = 1.3 (seed-figures.md section 2)", ""] + mapping(os.path.join(d, "mapping-1.3.json")) + [""]
     if os.path.exists(os.path.join(d, "orientation-1.3.csv")):
         out += ["### Orientation, alpha = 1.3, gamma_dot = 1e-4 (seed-figures.md section 4)", ""] + orientation(os.path.join(d, "orientation-1.3.csv")) + [""]
     print("\n".join(out))

@@ -269,6 +269,12 @@ pub struct MappingArgs {
     /// otherwise.
     #[arg(long)]
     pub w: Option<f64>,
+    /// Initial w when it is free (every row must have phi_J - phi + c E^w > 0 at the start).
+    #[arg(long = "w-start", default_value_t = 0.5, conflicts_with = "w")]
+    pub w_start: f64,
+    /// Initial c (the seed's figure: 1.9).
+    #[arg(long, default_value_t = 1.0)]
+    pub c: f64,
     /// Initial phi_J.
     #[arg(long = "phi-j", default_value_t = 0.64)]
     pub phi_j: f64,
@@ -294,7 +300,8 @@ pub fn run_mapping(a: &MappingArgs) -> Result<(), CliError> {
         .collect();
     let opts = MappingOptions {
         phi_j: Param::Free(a.phi_j),
-        w: a.w.map_or(Param::Free(0.5), Param::Fixed),
+        c: Param::Free(a.c),
+        w: a.w.map_or(Param::Free(a.w_start), Param::Fixed),
         beta: Param::Free(a.beta),
         window: a.fit.window()?,
         refits: a.fit.refits,
