@@ -72,6 +72,8 @@ const OUTPUTS: usize = 16;
 #[derive(Clone, Debug)]
 struct Columns {
     stats: Option<PipelineStats>,
+    /// The clock of the stage times (nanoseconds), when counting with one.
+    clock: Option<fn() -> u64>,
     n: usize,
     idx: [usize; SLOTS],
     image: [i32; SLOTS],
@@ -99,7 +101,14 @@ pub struct PipelineStats {
     pub assembly_vectors: u64,
     /// Lanes per vector.
     pub lanes: u64,
+    /// Nanoseconds spent in each of [`STAGES`], when counting with a clock
+    /// ([`Pipeline::count_with_clock`]; zero otherwise). The emission includes the caller's
+    /// `emit` (a backend's scatter).
+    pub nanos: [u64; 5],
 }
+
+/// The stages that [`PipelineStats::nanos`] times, in its order.
+pub const STAGES: [&str; 5] = ["prefilter", "gather", "solve", "assembly", "emit"];
 
 impl PipelineStats {
     /// Fraction of lane evaluations in the solve that did no work (lanes waiting for the
@@ -121,6 +130,13 @@ impl Pipeline {
     /// Switches the counters on (they cost a few operations per vector) and resets them.
     pub fn count(&mut self) {
         self.0.stats = Some(PipelineStats::default());
+        self.0.clock = None;
+    }
+    /// As [`Pipeline::count`], and times the stages with `clock` (a monotonic clock in
+    /// nanoseconds; core has none of its own), read a few times per block of candidates.
+    pub fn count_with_clock(&mut self, clock: fn() -> u64) {
+        self.count();
+        self.0.clock = Some(clock);
     }
     /// The counters (`None` unless switched on).
     pub fn stats(&self) -> Option<PipelineStats> {
@@ -132,6 +148,7 @@ impl Default for Pipeline {
     fn default() -> Self {
         Pipeline(Box::new(Columns {
             stats: None,
+            clock: None,
             n: 0,
             idx: [0; SLOTS],
             image: [0; SLOTS],
@@ -149,6 +166,20 @@ impl Columns {
     #[inline(always)]
     fn get3(c: &[[Real; SLOTS]], q: usize, p: usize) -> Vec3 {
         Vec3::new(c[q][p], c[q + 1][p], c[q + 2][p])
+    }
+    /// The clock's time, when timing.
+    #[inline(always)]
+    fn now(&self) -> u64 {
+        self.clock.map_or(0, |c| c())
+    }
+    /// Adds the time since `*t` to stage `k` and restarts `*t`, when timing.
+    #[inline(always)]
+    fn lap(&mut self, k: usize, t: &mut u64) {
+        if let (Some(c), Some(st)) = (self.clock, &mut self.stats) {
+            let now = c();
+            st.nanos[k] += now - *t;
+            *t = now;
+        }
     }
 }
 
@@ -168,6 +199,7 @@ impl Pipeline {
         assert!(L::LANES <= MAX_LANES, "{} has too many lanes", L::NAME);
         let c = &mut *self.0;
         c.n = 0;
+        let (start, inner) = (c.now(), c.stats.map_or(0, |s| s.nanos[1..].iter().sum::<u64>()));
         if let Some(st) = &mut c.stats {
             (st.listed, st.lanes) = (st.listed + pairs.len() as u64, L::LANES as u64);
         }
@@ -209,6 +241,11 @@ impl Pipeline {
         if c.n > 0 {
             c.solve::<L>(frames, sys, state, pairs, &mut emit);
         }
+        // The prefilter's time: the call's, less the later stages' during it.
+        if let (Some(clock), Some(st)) = (c.clock, &mut c.stats) {
+            let later = st.nanos[1..].iter().sum::<u64>() - inner;
+            st.nanos[0] += (clock() - start).saturating_sub(later);
+        }
     }
 }
 
@@ -226,6 +263,7 @@ impl Columns {
         let n = self.n;
         let model = &sys.model;
         let cd = model.dissipation == Dissipation::Contact && model.k_d != 0.0;
+        let mut t = self.now();
         // Stage 2: gather.
         for p in 0..n {
             let e = &pairs[self.idx[p]];
@@ -248,6 +286,7 @@ impl Columns {
             let last = col[n - 1];
             col[n..n + L::LANES].fill(last);
         }
+        self.lap(1, &mut t);
         // Stage 3: solve and pack.
         let one = L::splat(1.0);
         for base in (0..n).step_by(L::LANES) {
@@ -314,6 +353,7 @@ impl Columns {
             st.contacts += nc as u64;
             st.assembly_vectors += nc.div_ceil(L::LANES) as u64;
         }
+        self.lap(2, &mut t);
         if nc == 0 {
             self.n = 0;
             return;
@@ -352,6 +392,7 @@ impl Columns {
             }
             c.energy.write(&mut out[ENERGY][base..]);
         }
+        self.lap(3, &mut t);
         // Stage 5: emit in list order.
         let (col, out) = (&self.col, &self.out);
         let get = |c: &[[Real; SLOTS]], q: usize, at: usize| Columns::get3(c, q, at);
@@ -369,6 +410,7 @@ impl Columns {
             };
             emit(idx, e.i, e.j, &force);
         }
+        self.lap(4, &mut t);
         self.n = 0;
     }
 }

@@ -15,7 +15,8 @@ use spherojam_backends::BackendKind;
 use spherojam_backends::simd_backend::SimdLane;
 use spherojam_core::contact::lane::Lane;
 use spherojam_core::force::{Frames, SpheroidFrames};
-use spherojam_core::pipeline::{Pipeline, PipelineStats};
+use spherojam_core::math::Vec3;
+use spherojam_core::pipeline::{Pipeline, PipelineStats, STAGES};
 use spherojam_core::simulation::Simulation;
 use spherojam_workloads::{Packing, bench_simulation};
 use std::path::PathBuf;
@@ -50,6 +51,12 @@ pub struct BenchArgs {
     /// $XDG_CACHE_HOME/spherojam or ~/.cache/spherojam].
     #[arg(long, value_name = "DIR")]
     pub cache: Option<PathBuf>,
+}
+
+/// Nanoseconds since the first call (the pipeline's stage clock).
+fn clock_ns() -> u64 {
+    static START: std::sync::OnceLock<Instant> = std::sync::OnceLock::new();
+    START.get_or_init(Instant::now).elapsed().as_nanos() as u64
 }
 
 fn memory_kib(key: &str) -> Option<u64> {
@@ -199,6 +206,18 @@ pub fn run(a: &BenchArgs) -> Result<(), CliError> {
     for s in &stages {
         s.print();
     }
+    println!(
+        "\nthe pair pipeline ({} lanes, one thread, the mean of five passes) by stage [us per pass]",
+        SimdLane::LANES
+    );
+    print!("{:<12} {:>7}", "backend", "N");
+    STAGES.iter().for_each(|name| print!(" {name:>10}"));
+    println!();
+    for s in stages.iter().filter(|s| s.stats.is_some()) {
+        print!("{:<12} {:>7}", s.backend, s.n);
+        s.stats.unwrap_or_default().nanos.iter().for_each(|&x| print!(" {:>10.1}", x as f64 / 1e3));
+        println!();
+    }
     if let Some(p) = &a.json {
         let stages: Vec<_> = stages.iter().map(Stages::json).collect();
         let v = json!({"instruction_set": crate::cmd::run::instruction_set(), "packing": packing.name(), "threads": a.threads, "rows": rows, "stages": stages, "peak_rss_mib": peak});
@@ -226,14 +245,31 @@ impl Stages {
     fn measure(sim: &mut Simulation, backend: &'static str, step: f64, rebuilds: f64) -> Self {
         let n = sim.state.len();
         // The pipeline's counters on this state, with the SIMD lanes of this build.
+        // The counters of one pass, and the stage times of the mean of five passes on one
+        // thread, each from the list's warm starts, scattering into per-particle sums as the
+        // simd backend does.
+        const PASSES: u64 = 5;
         let stats = sim.sys.species.all_spheroids().then(|| {
             let mut frames = SpheroidFrames::default();
             frames.prepare(&sim.sys.species, &sim.state);
-            let mut pipeline = Pipeline::default();
-            pipeline.count();
-            let mut pairs = sim.list.pairs().to_vec();
-            pipeline.run::<SimdLane>(&frames.0, &sim.sys, &sim.state, &mut pairs, |_, _, _, _| {});
-            pipeline.stats().expect("counting")
+            let (mut f, mut t) = (vec![Vec3::zeros(); n], vec![Vec3::zeros(); n]);
+            let mut pass = |pipeline: &mut Pipeline| {
+                let mut pairs = sim.list.pairs().to_vec();
+                let (st, sp) = (&sim.state, &sim.sys);
+                pipeline.run::<SimdLane>(&frames.0, sp, st, &mut pairs, |_, i, j, p| {
+                    let (i, j) = (i as usize, j as usize);
+                    (f[i], t[i]) = (f[i] + p.f_i, t[i] + p.tau_i);
+                    (f[j], t[j]) = (f[j] - p.f_i, t[j] + p.tau_j);
+                });
+            };
+            let (mut counted, mut timed) = (Pipeline::default(), Pipeline::default());
+            counted.count();
+            pass(&mut counted);
+            timed.count_with_clock(clock_ns);
+            (0..PASSES).for_each(|_| pass(&mut timed));
+            let mut s = counted.stats().expect("counting");
+            s.nanos = timed.stats().expect("counting").nanos.map(|x| x / PASSES);
+            s
         });
         // Force evaluations and list builds where the steps run (their median of five).
         let median = |sim: &mut Simulation, f: fn(&mut Simulation)| {
@@ -305,6 +341,7 @@ impl Stages {
             "lanes": s.lanes, "rebuilds_per_1000_steps": self.rebuilds_per_1000,
             "force_s_per_step": self.force, "list_s_per_step": self.list,
             "integrator_s_per_step": self.integrator,
+            "pipeline_s_per_pass": STAGES.iter().zip(s.nanos).map(|(k, x)| (k.to_string(), json!(x as f64 * 1e-9))).collect::<serde_json::Map<_, _>>(),
         })
     }
 }
