@@ -306,7 +306,6 @@ pub fn run_mapping(a: &MappingArgs) -> Result<(), CliError> {
         window: a.fit.window()?,
         refits: a.fit.refits,
         seed: a.fit.seed,
-        ..MappingOptions::default()
     };
     let f = mapping(&points, &opts).map_err(fit_err)?;
     let mut report = String::from(
