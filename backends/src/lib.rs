@@ -8,6 +8,7 @@
 //! backends on [`simd_backend::SimdLane`] (`f64x4`, or `f64x8` where AVX-512F is compiled in).
 
 pub mod rayon_backend;
+mod segments;
 pub mod simd_backend;
 
 use core::str::FromStr;

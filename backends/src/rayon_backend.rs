@@ -30,9 +30,9 @@ pub const PARALLEL_MIN_PARTICLES: usize = 512;
 /// pair pass), 72 bytes instead of the 160 of a [`PairForce`].
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Gather {
-    f_i: Vec3,
-    tau_i: Vec3,
-    tau_j: Vec3,
+    pub(crate) f_i: Vec3,
+    pub(crate) tau_i: Vec3,
+    pub(crate) tau_j: Vec3,
 }
 
 impl From<&PairForce> for Gather {
@@ -50,7 +50,7 @@ pub(crate) struct Incidence {
     key: (u64, usize),
 }
 
-const SECOND: u32 = 1 << 31;
+pub(crate) const SECOND: u32 = 1 << 31;
 
 impl Incidence {
     pub(crate) fn update(&mut self, list: &NeighborList, n: usize) {

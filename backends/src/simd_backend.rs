@@ -7,6 +7,7 @@
 //! triaxial species fall back to the scalar general path.
 
 use crate::rayon_backend::{Gather, Incidence, merge_blocks, ordered_gather, par_prepare};
+use crate::segments::Segments;
 use rayon::prelude::*;
 use spherojam_core::contact::lane::Lane;
 use spherojam_core::executor::Executor;
@@ -121,6 +122,11 @@ impl<L: Lane + Send> ForceBackend for SimdBackend<L> {
     }
 }
 
+/// Segments of the segmented scatter per pool thread ([`crate::segments`]): more balance the
+/// load better but make more boundary particles; one was the fastest at N = 16384 on 2 threads
+/// (README).
+const SEGMENTS_PER_THREAD: usize = 1;
+
 thread_local! {
     /// The pipeline scratch of each pool thread (allocated once per thread, not per job).
     static PIPELINE: core::cell::RefCell<Pipeline> = core::cell::RefCell::new(Pipeline::default());
@@ -129,7 +135,8 @@ thread_local! {
 /// The `rayon-simd` backend: blocks of [`TOTALS_BLOCK`] entries on a rayon pool, each run
 /// through the [`Pipeline`] into a per-pair buffer and summed into its block's totals, then the
 /// ordered per-particle gather of the rayon backend (each particle's contributions in
-/// increasing pair index) and the block totals in block order.
+/// increasing pair index) and the block totals in block order; evaluations that sum only the
+/// overlap guard take the segmented scatter of [`crate::segments`] instead.
 /// Bit-identical to `simd`, hence to `serial`, for every thread count. Below
 /// [`crate::rayon_backend::PARALLEL_MIN_PAIRS`] pairs, or on a one-thread pool, it runs
 /// [`simd_pairs`] inline.
@@ -140,6 +147,7 @@ pub struct RayonSimdBackend {
     pipeline: Pipeline,
     results: Vec<Option<Gather>>,
     incidence: Incidence,
+    segments: Segments,
 }
 
 impl RayonSimdBackend {
@@ -151,6 +159,7 @@ impl RayonSimdBackend {
             pipeline: Pipeline::default(),
             results: Vec::new(),
             incidence: Incidence::default(),
+            segments: Segments::default(),
         }
     }
 
@@ -183,6 +192,17 @@ impl ForceBackend for RayonSimdBackend {
             let pairs = list.pairs_mut();
             let p = &mut self.pipeline;
             return simd_pairs::<SimdLane>(p, &self.spheroids, sys, state, pairs, out, which);
+        }
+        if which == Totals::Guard {
+            // Steps off the sampling schedule: the segmented scatter.
+            self.segments.update(list, state.len(), SEGMENTS_PER_THREAD * self.threads());
+            if self.segments.usable() {
+                let RayonSimdBackend { rayon, spheroids, segments, .. } = self;
+                return rayon.pool().install(|| {
+                    par_prepare(spheroids, &sys.species, state);
+                    segments.scatter(&PIPELINE, &spheroids.0, sys, state, list, out)
+                });
+            }
         }
         self.incidence.update(list, state.len());
         let RayonSimdBackend { rayon, spheroids, results, incidence, .. } = self;

@@ -1,7 +1,8 @@
 //! Contract: every backend reproduces the serial reference.
 //! * `rayon` and `rayon-simd` are bit-identical to `serial` for every thread count from 1 to
 //!   16: every force, torque, contact count, total and the list's per-pair state after a force
-//!   evaluation (the parallel pair pass and its scatter), and the hash of the whole state after 200 steps (N = 1024) and after 40
+//!   evaluation summing every total and one summing only the overlap guard (the parallel pair
+//!   pass and its scatter; `rayon-simd`'s segmented scatter for the latter), and the hash of the whole state after 200 steps (N = 1024) and after 40
 //!   steps of a system large enough for the parallel integrator loops (N = 1024, also
 //!   `rayon-simd`, inertial and overdamped), with the same list builds.
 //! * `rayon` builds the same neighbour list as the serial build.
@@ -41,11 +42,14 @@ fn rayon_forces_are_bit_identical_for_every_thread_count() {
         let _ = sim.forces();
         let sys = sim.sys.clone();
         let state = sim.state.clone();
-        let mut list_ref = sim.list.clone();
-        let mut out_ref = ForceOutput::default();
-        let t_ref =
-            SerialBackend::new().compute(&sys, &state, &mut list_ref, &mut out_ref, Totals::All);
-        for (threads, simd) in (1..=16).flat_map(|t| [(t, false), (t, true)]) {
+        for (threads, simd, which) in (1..=16)
+            .flat_map(|t| [(t, false), (t, true)])
+            .flat_map(|(t, s)| [(t, s, Totals::All), (t, s, Totals::Guard)])
+        {
+            let mut list_ref = sim.list.clone();
+            let mut out_ref = ForceOutput::default();
+            let t_ref =
+                SerialBackend::new().compute(&sys, &state, &mut list_ref, &mut out_ref, which);
             let mut list = sim.list.clone();
             let mut out = ForceOutput::default();
             let mut backend: Box<dyn ForceBackend> = if simd {
@@ -53,8 +57,11 @@ fn rayon_forces_are_bit_identical_for_every_thread_count() {
             } else {
                 Box::new(RayonBackend::new(threads))
             };
-            let t = backend.compute(&sys, &state, &mut list, &mut out, Totals::All);
-            let what = format!("N = {n}, alpha = {alpha}, {}, {threads} threads", backend.name());
+            let t = backend.compute(&sys, &state, &mut list, &mut out, which);
+            let what = format!(
+                "N = {n}, alpha = {alpha}, {}, {threads} threads, {which:?}",
+                backend.name()
+            );
             assert_eq!(bits(&out.force), bits(&out_ref.force), "{what}: forces differ");
             assert_eq!(bits(&out.torque), bits(&out_ref.torque), "{what}: torques differ");
             assert_eq!(out.contacts, out_ref.contacts, "{what}: contact counts differ");
@@ -62,8 +69,8 @@ fn rayon_forces_are_bit_identical_for_every_thread_count() {
             assert_eq!(t.virial_el, t_ref.virial_el, "{what}: elastic virial");
             assert_eq!(t.virial_dis, t_ref.virial_dis, "{what}: dissipative virial");
             assert_eq!(
-                (t.n_contacts, t.deepest_pair),
-                (t_ref.n_contacts, t_ref.deepest_pair),
+                (t.n_contacts, t.deepest_pair, t.max_overlap.to_bits()),
+                (t_ref.n_contacts, t_ref.deepest_pair, t_ref.max_overlap.to_bits()),
                 "{what}"
             );
             let l: Vec<(u32, u32, u64, u64)> = list

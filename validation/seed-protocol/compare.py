@@ -86,19 +86,44 @@ def mapping(path):
             "", f"A = {est('A')}; chi2/dof {st['chi2_per_dof']:.2f}, {st['points']} points."]
 
 
-def orientation(path):
-    rows = [{k: (float(v) if k not in ("dir", "protocol", "dissipation", "dynamics") else v)
+def read_rows(path):
+    return [{k: (float(v) if k not in ("dir", "protocol", "dissipation", "dynamics") else v)
              for k, v in r.items()} for r in csv.DictReader(open(path))]
+
+
+def peak(o0, height, herr, pos, perr):
+    """Checks of the O_0 peak: the vertex of the parabola through the three highest means."""
+    top = sorted(sorted(o0, key=lambda p: -o0[p][0])[:3])
+    best = vertex([(p, o0[p][0]) for p in top])
+    if not best:
+        return [f"| O_0 peak | {height:.3g} at {pos:g} | no maximum among phi = {', '.join(f'{p:g}' for p in top)} | | FAIL |"]
+    rng = random.Random(1)
+    draws = [vertex([(p, o0[p][0] + o0[p][1] * rng.gauss(0, 1)) for p in top]) for _ in range(2000)]
+    draws = [d for d in draws if d and top[0] <= d[1] <= top[-1]]
+    sd = lambda v: math.sqrt(sum((x - sum(v) / len(v)) ** 2 for x in v) / (len(v) - 1))
+    return [line("O_0 peak height", height, herr, best[0], sd([d[0] for d in draws])),
+            line("O_0 peak position phi", pos, perr, best[1], sd([d[1] for d in draws])),
+            f"\nParabola through phi = {', '.join(f'{p:g}' for p in top)}; {len(draws)} of 2000 redraws kept a maximum inside them."]
+
+
+def by_phi(rows):
     by = {}
     for r in rows:
         by.setdefault(round(r["phi"], 6), []).append(r)
-    phis = sorted(by)
+    return by
+
+
+def o_table(by):
     out = ["| phi | seeds | O_0 | O_1 | O_2 | z |", "| --- | --- | --- | --- | --- | --- |"]
-    o0 = {}
-    for phi in phis:
+    for phi in sorted(by):
         cells = [mean_err(by[phi], q) for q in ("o_flow", "o_gradient", "o_vorticity", "z")]
-        o0[phi] = cells[0]
         out.append(f"| {phi:g} | {len(by[phi])} | " + " | ".join(f"{m:.3f} ± {e:.3f}" for m, e in cells) + " |")
+    return out
+
+
+def orientation(path):
+    by = by_phi(read_rows(path))
+    o0 = {phi: mean_err(by[phi], "o_flow") for phi in by}
     checks = ["| check | seed | this engine | distance | result |", "| --- | --- | --- | --- | --- |"]
     for phi, vals in SEED.items():
         if phi not in by:
@@ -106,17 +131,33 @@ def orientation(path):
         for k, q in enumerate(("o_flow", "o_gradient", "o_vorticity")):
             m, e = mean_err(by[phi], q)
             checks.append(line(f"O_{k} at phi = {phi:g}", vals[k], READ, m, e))
-    top = sorted(sorted(o0, key=lambda p: -o0[p][0])[:3])
-    best = vertex([(p, o0[p][0]) for p in top])
-    if best:
-        rng = random.Random(1)
-        draws = [vertex([(p, o0[p][0] + o0[p][1] * rng.gauss(0, 1)) for p in top]) for _ in range(2000)]
-        draws = [d for d in draws if d and top[0] <= d[1] <= top[-1]]
-        sd = lambda v: math.sqrt(sum((x - sum(v) / len(v)) ** 2 for x in v) / (len(v) - 1))
-        checks.append(line("O_0 peak height", PEAK[0], PEAK_ERR, best[0], sd([d[0] for d in draws])))
-        checks.append(line("O_0 peak position phi", PEAK[1], POS, best[1], sd([d[1] for d in draws])))
-        checks.append(f"\nParabola through phi = {', '.join(f'{p:g}' for p in top)}; {len(draws)} of 2000 redraws kept a maximum inside them.")
-    return out + [""] + checks
+    checks += peak(o0, PEAK[0], PEAK_ERR, PEAK[1], POS)
+    return o_table(by) + [""] + checks
+
+
+# The seed on the other aspect ratios (section 4): spheres 1/3 "within noise"; prolate peak
+# height O_0 / alpha ~ 0.41 (read as 0.41 +- 0.005) at a nearly alpha-independent position
+# (the alpha = 1.3 position and error). Fixed in orientation-prolates.toml before running.
+RATIO, RATIO_ERR = 0.41, 0.005
+
+
+def orientation_prolates(path):
+    rows = read_rows(path)
+    out = []
+    for a in sorted({r["alpha"] for r in rows}):
+        by = by_phi([r for r in rows if r["alpha"] == a])
+        out += [f"#### alpha = {a:g}", ""] + o_table(by) + [""]
+        checks = ["| check | seed | this engine | distance | result |", "| --- | --- | --- | --- | --- |"]
+        if a == 1.0:
+            for phi in sorted(by):
+                for k, q in enumerate(("o_flow", "o_gradient", "o_vorticity")):
+                    m, e = mean_err(by[phi], q)
+                    checks.append(line(f"O_{k} at phi = {phi:g}", 1 / 3, 0.0, m, e))
+        else:
+            o0 = {phi: mean_err(by[phi], "o_flow") for phi in by}
+            checks += peak(o0, RATIO * a, RATIO_ERR * a, PEAK[1], POS)
+        out += checks + [""]
+    return out
 
 
 def main():
@@ -135,6 +176,8 @@ def main():
         out += ["### Soft-to-hard mapping, alpha = 1.3 (seed-figures.md section 2)", ""] + mapping(os.path.join(d, "mapping-1.3.json")) + [""]
     if os.path.exists(os.path.join(d, "orientation-1.3.csv")):
         out += ["### Orientation, alpha = 1.3, gamma_dot = 1e-4 (seed-figures.md section 4)", ""] + orientation(os.path.join(d, "orientation-1.3.csv")) + [""]
+    if os.path.exists(os.path.join(d, "orientation-prolates.csv")):
+        out += ["### Orientation, alpha = 1.0, 1.1, 1.2, gamma_dot = 1e-4 (seed-figures.md section 4)", ""] + orientation_prolates(os.path.join(d, "orientation-prolates.csv"))
     print("\n".join(out))
 
 
