@@ -149,13 +149,21 @@ def orientation_prolates(path):
         out += [f"#### alpha = {a:g}", ""] + o_table(by) + [""]
         checks = ["| check | seed | this engine | distance | result |", "| --- | --- | --- | --- | --- |"]
         if a == 1.0:
+            far = 0
             for phi in sorted(by):
+                # Diagnostic (not the check fixed before running): the quenched sampling error
+                # of N isotropic axes, sqrt(4/45 / (N seeds)), the floor report.py applies.
+                floor = math.sqrt(4 / 45 / sum(r["n"] for r in by[phi]))
                 for k, q in enumerate(("o_flow", "o_gradient", "o_vorticity")):
                     m, e = mean_err(by[phi], q)
                     checks.append(line(f"O_{k} at phi = {phi:g}", 1 / 3, 0.0, m, e))
+                    far += abs(m - 1 / 3) > K * math.hypot(e, floor)
+            checks.append(f"\nDiagnostic: with the sampling error of N isotropic axes, sqrt(4/45/(N seeds)) = {floor:.3f}, combined, {far} of {3 * len(by)} lie beyond {K:g} errors.")
         else:
             o0 = {phi: mean_err(by[phi], "o_flow") for phi in by}
             checks += peak(o0, RATIO * a, RATIO_ERR * a, PEAK[1], POS)
+            top = max(o0, key=lambda p: o0[p][0])
+            checks.append(f"\nDiagnostic: the largest mean O_0 is {o0[top][0]:.3f} ± {o0[top][1]:.3f} at phi = {top:g}; O_0 / alpha there {o0[top][0] / a:.3f}.")
         out += checks + [""]
     return out
 
