@@ -3,8 +3,8 @@
 //! to the serial reference (the rayon ones for every thread count).
 //!
 //! Backends own loops and data movement only; every pair's physics is the pair kernel of
-//! [`spherojam_core::contact::kernel`], written once in core over a lane type: the serial and
-//! rayon backends run it on `f64` (through [`spherojam_core::force::pair_force`]), the SIMD
+//! [`spherojam_core::backend::kernel`], written once in core over a lane type: the serial and
+//! rayon backends run it on `f64` (through [`spherojam_core::backend::pair_force`]), the SIMD
 //! backends on [`simd_backend::SimdLane`] (`f64x4`, or `f64x8` where AVX-512F is compiled in).
 
 pub mod rayon_backend;
@@ -12,7 +12,7 @@ mod segments;
 pub mod simd_backend;
 
 use core::str::FromStr;
-use spherojam_core::force::{ForceBackend, SerialBackend};
+use spherojam_core::{ForceBackend, SerialBackend};
 
 pub use rayon_backend::{RayonBackend, RayonExecutor};
 pub use simd_backend::{RayonSimdBackend, SimdBackend, simd_description};

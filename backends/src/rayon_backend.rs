@@ -7,16 +7,16 @@
 //! Below [`PARALLEL_MIN_PAIRS`] pairs everything runs inline on the calling thread.
 
 use rayon::prelude::*;
-use spherojam_core::executor::{Entry, Executor, Task};
-use spherojam_core::force::{
-    EllipsoidFrames, ForceBackend, ForceOutput, ForceTotals, Frames, PairForce, SerialBackend,
-    SpheroidFrames, System, TOTALS_BLOCK, Totals, pair_force,
-};
-use spherojam_core::lees_edwards::LeesEdwards;
+use spherojam_core::LeesEdwards;
+use spherojam_core::SpeciesTable;
+use spherojam_core::State;
+use spherojam_core::backend::{Entry, Executor, Task};
 use spherojam_core::math::Vec3;
-use spherojam_core::neighbor::{NeighborList, PairEntry, merge_largest};
-use spherojam_core::species::SpeciesTable;
-use spherojam_core::state::State;
+use spherojam_core::{
+    ForceBackend, ForceOutput, ForceTotals, SerialBackend, System, Totals,
+    backend::{EllipsoidFrames, Frames, PairForce, SpheroidFrames, TOTALS_BLOCK, pair_force},
+};
+use spherojam_core::{NeighborList, PairEntry, backend::merge_largest};
 use std::sync::Arc;
 
 /// Below this many listed pairs, threads cost more than they save (N = 64 has about 400).
@@ -231,7 +231,7 @@ pub(crate) fn par_prepare<F: Frames>(frames: &mut F, table: &SpeciesTable, state
 }
 
 /// The totals of consecutive blocks of [`TOTALS_BLOCK`] pairs, in block order (the serial
-/// backends' [`spherojam_core::force::BlockedTotals`]).
+/// backends' [`spherojam_core::backend::BlockedTotals`]).
 pub(crate) fn merge_blocks(blocks: &[ForceTotals]) -> ForceTotals {
     let mut totals = ForceTotals::default();
     for b in blocks {

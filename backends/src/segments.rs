@@ -12,12 +12,12 @@
 
 use crate::rayon_backend::{Gather, SECOND};
 use rayon::prelude::*;
+use spherojam_core::NeighborList;
+use spherojam_core::State;
+use spherojam_core::backend::Pipeline;
 use spherojam_core::contact::SpheroidFrame;
-use spherojam_core::force::{ForceOutput, ForceTotals, System, Totals};
 use spherojam_core::math::Vec3;
-use spherojam_core::neighbor::NeighborList;
-use spherojam_core::pipeline::Pipeline;
-use spherojam_core::state::State;
+use spherojam_core::{ForceOutput, ForceTotals, System, Totals};
 use std::cell::RefCell;
 use std::thread::LocalKey;
 

@@ -1,5 +1,5 @@
 //! The SIMD backends: the listed pairs go through the pair pipeline of the core
-//! ([`spherojam_core::pipeline`]) on [`SimdLane`] vectors, the same code that is the scalar
+//! ([`spherojam_core::backend::Pipeline`]) on [`SimdLane`] vectors, the same code that is the scalar
 //! kernel of the serial backend, then are scattered in pair order exactly as [`serial_pairs`]
 //! does. Lane arithmetic is IEEE exact-rounded without fused multiply-add, in the same order as
 //! the scalar kernel, so the results are bit-identical to the serial backend (the contract of
@@ -9,26 +9,26 @@
 use crate::rayon_backend::{Gather, Incidence, merge_blocks, ordered_gather, par_prepare};
 use crate::segments::Segments;
 use rayon::prelude::*;
-use spherojam_core::contact::lane::Lane;
-use spherojam_core::executor::Executor;
-use spherojam_core::force::{
-    BlockedTotals, EllipsoidFrames, ForceBackend, ForceOutput, ForceTotals, Frames, SpheroidFrames,
-    System, TOTALS_BLOCK, Totals, serial_pairs,
+use spherojam_core::LeesEdwards;
+use spherojam_core::SpeciesTable;
+use spherojam_core::State;
+use spherojam_core::backend::Executor;
+use spherojam_core::backend::Pipeline;
+use spherojam_core::backend::lane::Lane;
+use spherojam_core::{
+    ForceBackend, ForceOutput, ForceTotals, System, Totals,
+    backend::{BlockedTotals, EllipsoidFrames, Frames, SpheroidFrames, TOTALS_BLOCK, serial_pairs},
 };
-use spherojam_core::lees_edwards::LeesEdwards;
-use spherojam_core::neighbor::{NeighborList, PairEntry};
-use spherojam_core::pipeline::Pipeline;
-use spherojam_core::species::SpeciesTable;
-use spherojam_core::state::State;
+use spherojam_core::{NeighborList, PairEntry};
 
 /// The lane type of the `simd` and `rayon-simd` backends: `f64x8` where AVX-512F is compiled
 /// in (one 512-bit vector), `f64x4` otherwise.
 #[cfg(target_feature = "avx512f")]
-pub type SimdLane = spherojam_core::contact::lane::f64x8;
+pub type SimdLane = spherojam_core::backend::lane::f64x8;
 /// The lane type of the `simd` and `rayon-simd` backends: `f64x8` where AVX-512F is compiled
 /// in (one 512-bit vector), `f64x4` otherwise.
 #[cfg(not(target_feature = "avx512f"))]
-pub type SimdLane = spherojam_core::contact::lane::f64x4;
+pub type SimdLane = spherojam_core::backend::lane::f64x4;
 
 /// Lane type, width and instruction set of the SIMD backends in this build, for instance
 /// `f64x4 (4 lanes of f64), SSE2: 2 x 128-bit vectors per f64x4`. The instruction set is
@@ -136,7 +136,7 @@ thread_local! {
 /// through the [`Pipeline`] into a per-pair buffer and summed into its block's totals, then the
 /// ordered per-particle gather of the rayon backend (each particle's contributions in
 /// increasing pair index) and the block totals in block order; evaluations that sum only the
-/// overlap guard take the segmented scatter of [`crate::segments`] instead.
+/// overlap guard take the segmented scatter (module `segments`) instead.
 /// Bit-identical to `simd`, hence to `serial`, for every thread count. Below
 /// [`crate::rayon_backend::PARALLEL_MIN_PAIRS`] pairs, or on a one-thread pool, it runs
 /// [`simd_pairs`] inline.

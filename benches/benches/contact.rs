@@ -6,8 +6,8 @@
 //! scalar `lambda` solve alone (no contact point, forces or torques).
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use spherojam_core::contact::kernel::{self, SpheroidL};
-use spherojam_core::contact::lane::{Lane, LaneMask, Vec3L, f64x4, f64x8};
+use spherojam_core::backend::kernel::{self, SpheroidL};
+use spherojam_core::backend::lane::{Lane, LaneMask, Vec3L, f64x4, f64x8};
 use spherojam_core::contact::{ContactOptions, contact_ellipsoids, contact_spheroids};
 use spherojam_workloads::{BenchPair, dense_pairs};
 use std::hint::black_box;

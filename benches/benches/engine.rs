@@ -66,7 +66,7 @@ fn engine(c: &mut Criterion) {
     }
 }
 
-use spherojam_core::simulation::Simulation;
+use spherojam_core::Simulation;
 
 fn rebuild(sim: &mut Simulation) -> usize {
     sim.rebuild_list();

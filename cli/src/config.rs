@@ -5,11 +5,11 @@
 use crate::error::CliError;
 use crate::params::{MAX_STEPS, check, check_choice, param, range_err};
 use serde::{Deserialize, Serialize};
+use spherojam_core::DEFAULT_SKIN;
 use spherojam_core::Ellipsoid;
-use spherojam_core::force::{Dissipation, Model};
-use spherojam_core::integrate::{DEFAULT_DT, Dynamics, max_stable_dt};
-use spherojam_core::neighbor::DEFAULT_SKIN;
-use spherojam_core::setup::Mixture;
+use spherojam_core::Mixture;
+use spherojam_core::{DEFAULT_DT, Dynamics, max_stable_dt};
+use spherojam_core::{Dissipation, Model};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 

@@ -8,10 +8,10 @@
 //! semi-axes. Particles without velocities start on the affine flow.
 
 use crate::error::CliError;
+use spherojam_core::LeesEdwards;
+use spherojam_core::SpeciesTable;
+use spherojam_core::State;
 use spherojam_core::Vec3;
-use spherojam_core::lees_edwards::LeesEdwards;
-use spherojam_core::species::SpeciesTable;
-use spherojam_core::state::State;
 use spherojam_io::xyz;
 use std::path::{Path, PathBuf};
 

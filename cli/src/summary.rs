@@ -6,7 +6,7 @@
 
 use spherojam_analysis::{BlockEstimate, block_average, line_fit};
 use spherojam_core::Mat3;
-use spherojam_core::observe::largest_eigen;
+use spherojam_core::largest_eigen;
 use spherojam_io::summary::{Estimate, Nematic, Quantity, Relaxation, SteadyState, Summary};
 use spherojam_io::table::TimeSeries;
 

@@ -1,8 +1,10 @@
 //! # spherojam-core
 //!
 //! The physics of spherojam, written once: ellipsoid geometry, the Perram-Wertheim contact
-//! kernel, and (in later modules) state, Lees-Edwards boundaries, neighbour lists, integrators
-//! and observables. The crate is `#![no_std]` with `alloc`; feature `std` (default) takes math
+//! kernel, state, Lees-Edwards boundaries, neighbour lists, integrators and observables. The
+//! engine's types are re-exported here at the root; [`contact`](mod@contact) is the pair kernel's API,
+//! [`backend`] what a [`ForceBackend`] is built from (lanes, the pair pipeline, executors),
+//! [`math`] and [`rng`] the numeric helpers. The crate is `#![no_std]` with `alloc`; feature `std` (default) takes math
 //! from the standard library, feature `libm` from the pure-Rust `libm` crate for targets
 //! without `std`.
 //!
@@ -25,24 +27,41 @@ extern crate std;
 #[cfg(not(any(feature = "std", feature = "libm")))]
 compile_error!("spherojam-core needs feature `std` or feature `libm` for its math");
 
+pub mod backend;
 pub mod contact;
-pub mod executor;
-pub mod force;
-pub mod integrate;
-pub mod lees_edwards;
 pub mod math;
-pub mod neighbor;
-pub mod observe;
-pub mod orientation;
-pub mod pipeline;
 pub mod rng;
-pub mod setup;
-pub mod shape;
-pub mod simulation;
-pub mod species;
-pub mod state;
 
-pub use contact::{Contact, ContactOptions};
+mod executor;
+mod force;
+mod integrate;
+mod lees_edwards;
+mod neighbor;
+mod observe;
+mod orientation;
+mod pipeline;
+mod setup;
+mod shape;
+mod simulation;
+mod species;
+mod state;
+
+// The engine: a system, its state and list, the simulation that steps them, and its samples.
+pub use contact::{Body, Contact, ContactOptions, contact};
+pub use force::{
+    Dissipation, ForceBackend, ForceOutput, ForceTotals, Model, SerialBackend, System, Totals,
+};
+pub use integrate::{DEFAULT_DT, Dynamics, max_stable_dt};
+pub use lees_edwards::{BoxError, LeesEdwards};
 pub use math::{Mat3, Real, Vec3};
+pub use neighbor::{DEFAULT_SKIN, ListState, NeighborList, PairEntry};
+pub use observe::{
+    ContactRecord, RATTLER_MIN_CONTACTS, Sample, contact_records, contacts_without_rattlers,
+    largest_eigen, particle_virials,
+};
 pub use orientation::Quat;
+pub use setup::{Mixture, SetupError, random_state, sheared_mixture};
 pub use shape::{Ellipsoid, ShapeError};
+pub use simulation::{MIN_MU, SimError, Simulation, Snapshot};
+pub use species::{Species, SpeciesTable};
+pub use state::State;

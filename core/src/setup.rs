@@ -146,7 +146,7 @@ pub const ORDER_SLAB: Real = 2.0;
 /// `-gamma_dot/2 e_z` (the vorticity of the flow). Same seed, same state, on every platform.
 ///
 /// The particles (each with its species, drawn position and orientation) are numbered in
-/// space: by slab of width [`ORDER_SLAB`] along z, then along y, then by x. Neighbours are then
+/// space: by slab of width `ORDER_SLAB` along z, then along y, then by x. Neighbours are then
 /// near each other in memory, so the pair loops of large systems stay in cache; shear keeps
 /// the order of the slabs (it moves particles along x), so the locality lasts. Which particle
 /// gets which index is a labelling and changes no physics.

@@ -10,10 +10,10 @@
 //! (version 3; version 2 files are read with none).
 
 use crate::error::IoError;
-use spherojam_core::force::{ForceOutput, ForceTotals};
-use spherojam_core::neighbor::{ListState, PairEntry};
-use spherojam_core::simulation::Snapshot;
-use spherojam_core::state::State;
+use spherojam_core::Snapshot;
+use spherojam_core::State;
+use spherojam_core::{ForceOutput, ForceTotals};
+use spherojam_core::{ListState, PairEntry};
 use spherojam_core::{Mat3, Quat, Vec3};
 use std::io::Write;
 use std::path::{Path, PathBuf};

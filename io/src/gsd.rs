@@ -24,10 +24,10 @@
 use crate::error::IoError;
 use crate::per_particle::PerParticle;
 use crate::xyz::species_name;
+use spherojam_core::ContactRecord;
+use spherojam_core::State;
+use spherojam_core::System;
 use spherojam_core::Vec3;
-use spherojam_core::force::System;
-use spherojam_core::observe::ContactRecord;
-use spherojam_core::state::State;
 use std::fs::{File, OpenOptions};
 use std::io::{Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};

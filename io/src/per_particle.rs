@@ -4,14 +4,14 @@
 //!
 //! `force` and `torque` are those the step from the state uses (pair forces, and the reservoir
 //! drag for inertial RD; the CD part of inertial runs at the predicted velocities). `virial`
-//! is `W_i` of [`spherojam_core::observe::particle_virials`] (energy units; `sum_i W_i / V` is
+//! is `W_i` of [`spherojam_core::particle_virials`] (energy units; `sum_i W_i / V` is
 //! the elastic pressure tensor), row-major `xx xy xz yx ... zz`. `contacts.csv` has one row per
 //! contact: `step, i, j`, the contact point (`point_*`, in `i`'s image), the unit normal from
 //! `i` to `j` (`normal_*`), the elastic force on `j` (`force_*`; on `i` minus it), the CD force
 //! on `j` at the state's velocities (`force_dis_*`) and the Perram-Wertheim `mu`.
 
-use spherojam_core::observe::{ContactRecord, contact_records, particle_virials};
-use spherojam_core::simulation::Simulation;
+use spherojam_core::Simulation;
+use spherojam_core::{ContactRecord, contact_records, particle_virials};
 use spherojam_core::{Mat3, Vec3};
 use std::fmt::Write as _;
 

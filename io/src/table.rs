@@ -7,7 +7,7 @@
 //! line with [`LastLine::MayBePartial`] (a run still writing), which is left out.
 
 use crate::error::IoError;
-use spherojam_core::observe::Sample;
+use spherojam_core::Sample;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 

@@ -10,8 +10,8 @@
 //! `momenta` (ASE's mass and momentum, from which it takes the velocities). Numbers use Rust's
 //! shortest round-trip form, so a frame parses back to exactly the same state.
 
-use spherojam_core::force::System;
-use spherojam_core::state::State;
+use spherojam_core::State;
+use spherojam_core::System;
 use spherojam_core::{Quat, Vec3};
 use std::fmt::Write;
 

@@ -2,12 +2,12 @@
 //! geometry generators and the default serial simulation.
 
 use serde_json::Value;
-use spherojam_core::force::{SerialBackend, System};
-use spherojam_core::integrate::{DEFAULT_DT, Dynamics};
-use spherojam_core::neighbor::{DEFAULT_SKIN, NeighborList};
-use spherojam_core::simulation::{SimError, Simulation};
-use spherojam_core::state::State;
+use spherojam_core::State;
+use spherojam_core::{DEFAULT_DT, Dynamics};
+use spherojam_core::{DEFAULT_SKIN, NeighborList};
 use spherojam_core::{Ellipsoid, Quat, Vec3};
+use spherojam_core::{SerialBackend, System};
+use spherojam_core::{SimError, Simulation};
 use std::path::PathBuf;
 
 /// The simulation most suites start from: `sys` and `state` on the serial backend, with a list

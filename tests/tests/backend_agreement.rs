@@ -8,14 +8,14 @@
 //! * `rayon` builds the same neighbour list as the serial build.
 
 use spherojam_backends::{BackendKind, RayonBackend};
-use spherojam_core::force::{
+use spherojam_core::Simulation;
+use spherojam_core::State;
+use spherojam_core::{DEFAULT_DT, Dynamics};
+use spherojam_core::{DEFAULT_SKIN, NeighborList};
+use spherojam_core::{
     Dissipation, ForceBackend, ForceOutput, Model, SerialBackend, System, Totals,
 };
-use spherojam_core::integrate::{DEFAULT_DT, Dynamics};
-use spherojam_core::neighbor::{DEFAULT_SKIN, NeighborList};
-use spherojam_core::setup::{Mixture, sheared_mixture};
-use spherojam_core::simulation::Simulation;
-use spherojam_core::state::State;
+use spherojam_core::{Mixture, sheared_mixture};
 
 fn system(n: usize, alpha: f64, seed: u64) -> (System, State) {
     sheared_mixture(&Mixture::new(n, 0.66, alpha), Model::default(), 1e-3, seed).unwrap()

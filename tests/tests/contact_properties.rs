@@ -16,7 +16,7 @@
 //!   the force carries the factor `1 - mu`).
 
 use proptest::prelude::*;
-use spherojam_core::contact::kernel::MAX_ITERATIONS;
+use spherojam_core::backend::kernel::MAX_ITERATIONS;
 use spherojam_core::contact::{
     Body, Contact, ContactOptions, EllipsoidFrame, SpheroidFrame, contact, contact_ellipsoids,
     contact_spheroids,

@@ -144,8 +144,8 @@ fn kernel_is_at_float64_accuracy() {
 /// whose `g` is nearly quadratic): the bound must both hold and bite.
 #[test]
 fn certified_warm_step_is_within_its_bound_or_falls_back() {
-    use spherojam_core::contact::kernel::{self, CERTIFIED_TOLERANCE};
-    use spherojam_core::contact::lane::Vec3L;
+    use spherojam_core::backend::kernel::{self, CERTIFIED_TOLERANCE};
+    use spherojam_core::backend::lane::Vec3L;
     let cases = public_cases();
     for delta in [1e-7, -1e-6, 1e-5, -1e-4, 1e-3, 0.1] {
         let mut certified = 0;

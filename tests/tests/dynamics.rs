@@ -69,17 +69,17 @@
 //!    relative velocities of all pairs are those before minus the affine flow's
 //!    (`1e-14`), `omega_z` rose by `gamma_dot / 2` exactly, and the shear rate is 0.
 
+use spherojam_core::LeesEdwards;
+use spherojam_core::Simulation;
+use spherojam_core::State;
 use spherojam_core::contact::{self, ContactOptions, contact};
-use spherojam_core::force::{Dissipation, Model, SerialBackend, System};
-use spherojam_core::integrate::{DEFAULT_DT, Dynamics};
-use spherojam_core::lees_edwards::LeesEdwards;
-use spherojam_core::neighbor::{DEFAULT_SKIN, NeighborList};
 use spherojam_core::rng::{Xoshiro256pp, uniform, unit_quaternion, unit_vector};
-use spherojam_core::setup::{Mixture, sheared_mixture};
-use spherojam_core::simulation::Simulation;
-use spherojam_core::species::{Species, SpeciesTable};
-use spherojam_core::state::State;
+use spherojam_core::{DEFAULT_DT, Dynamics};
+use spherojam_core::{DEFAULT_SKIN, NeighborList};
+use spherojam_core::{Dissipation, Model, SerialBackend, System};
 use spherojam_core::{Ellipsoid, Mat3, Quat, Vec3};
+use spherojam_core::{Mixture, sheared_mixture};
+use spherojam_core::{Species, SpeciesTable};
 use std::f64::consts::PI;
 
 /// One hand-placed particle.

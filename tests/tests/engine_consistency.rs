@@ -53,17 +53,17 @@
 //!
 //! The whole file takes about 20 s in release mode on one core.
 
+use spherojam_core::LeesEdwards;
+use spherojam_core::Simulation;
+use spherojam_core::State;
 use spherojam_core::contact::{Body, Contact, ContactOptions, contact};
-use spherojam_core::force::{
+use spherojam_core::{DEFAULT_DT, Dynamics};
+use spherojam_core::{DEFAULT_SKIN, NeighborList};
+use spherojam_core::{
     Dissipation, ForceBackend, ForceOutput, ForceTotals, Model, SerialBackend, System, Totals,
 };
-use spherojam_core::integrate::{DEFAULT_DT, Dynamics};
-use spherojam_core::lees_edwards::LeesEdwards;
-use spherojam_core::neighbor::{DEFAULT_SKIN, NeighborList};
-use spherojam_core::setup::{Mixture, sheared_mixture};
-use spherojam_core::simulation::Simulation;
-use spherojam_core::state::State;
 use spherojam_core::{Mat3, Vec3};
+use spherojam_core::{Mixture, sheared_mixture};
 use std::cmp::Ordering;
 
 /// Contact solve to convergence (no early rejection, cold start).
@@ -720,7 +720,7 @@ fn antisymmetric_virial_equals_total_elastic_torque() {
 
 #[test]
 fn contact_records_sum_to_the_forces_and_the_virial() {
-    use spherojam_core::observe::{contact_records, particle_virials};
+    use spherojam_core::{contact_records, particle_virials};
     for alpha in [1.3, 0.8] {
         let mut sim = sheared(256, 0.66, alpha, 1e-3, 200, 3);
         sim.sys.model.k_d = 0.0;

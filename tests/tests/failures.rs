@@ -1,9 +1,9 @@
 //! Contract: a run that goes non-finite or overlaps deeper than the model represents stops with
 //! a typed error naming the step and the particle(s), instead of continuing with garbage.
 
-use spherojam_core::force::Model;
-use spherojam_core::setup::{Mixture, sheared_mixture};
-use spherojam_core::simulation::{MIN_MU, SimError, Simulation};
+use spherojam_core::Model;
+use spherojam_core::{MIN_MU, SimError, Simulation};
+use spherojam_core::{Mixture, sheared_mixture};
 use spherojam_core::{Real, Vec3};
 
 fn sim() -> Simulation {

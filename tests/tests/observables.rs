@@ -6,9 +6,9 @@
 //! digit). A definition of `Q` without the `3/2`, or one divided by the wrong count, misses by
 //! many errors.
 
-use spherojam_core::force::Model;
+use spherojam_core::Model;
 use spherojam_core::rng::{Xoshiro256pp, unit_quaternion};
-use spherojam_core::setup::{Mixture, sheared_mixture};
+use spherojam_core::{Mixture, sheared_mixture};
 
 fn floor(n: usize, draws: usize) -> (f64, f64) {
     let (sys, state) = sheared_mixture(&Mixture::new(n, 0.05, 1.3), Model::default(), 1e-4, 11)

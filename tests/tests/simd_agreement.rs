@@ -25,21 +25,21 @@
 
 use spherojam_backends::simd_backend::{simd_description, simd_pairs};
 use spherojam_backends::{BackendKind, RayonSimdBackend, SimdBackend};
-use spherojam_core::contact::kernel::{self, SpheroidL};
-use spherojam_core::contact::lane::{Lane, LaneMask, Vec3L, f64x4, f64x8};
+use spherojam_core::Simulation;
+use spherojam_core::State;
+use spherojam_core::backend::Pipeline;
+use spherojam_core::backend::kernel::{self, SpheroidL};
+use spherojam_core::backend::lane::{Lane, LaneMask, Vec3L, f64x4, f64x8};
 use spherojam_core::contact::{Contact, ContactOptions, SpheroidFrame, contact_spheroids};
-use spherojam_core::force::{
-    Dissipation, ForceBackend, ForceOutput, ForceTotals, Frames, Model, SerialBackend,
-    SpheroidFrames, System, Totals, serial_pairs,
-};
-use spherojam_core::integrate::{DEFAULT_DT, Dynamics};
-use spherojam_core::neighbor::{DEFAULT_SKIN, NeighborList, PairEntry};
-use spherojam_core::pipeline::Pipeline;
 use spherojam_core::rng::{Xoshiro256pp, uniform_in, unit_quaternion, unit_vector};
-use spherojam_core::setup::{Mixture, sheared_mixture};
-use spherojam_core::simulation::Simulation;
-use spherojam_core::state::State;
+use spherojam_core::{DEFAULT_DT, Dynamics};
+use spherojam_core::{DEFAULT_SKIN, NeighborList, PairEntry};
+use spherojam_core::{
+    Dissipation, ForceBackend, ForceOutput, ForceTotals, Model, SerialBackend, System, Totals,
+    backend::{Frames, SpheroidFrames, serial_pairs},
+};
 use spherojam_core::{Ellipsoid, Mat3, Vec3};
+use spherojam_core::{Mixture, sheared_mixture};
 use spherojam_workloads::{Packing, bench_simulation, dense_pairs};
 
 /// The stated relative tolerance.

@@ -8,17 +8,17 @@
 //! `1e-2` and then for 400 steps at `1e-4` to adapt the velocities to the benchmark's rate.
 
 use spherojam_backends::BackendKind;
+use spherojam_core::ListState;
+use spherojam_core::Simulation;
+use spherojam_core::Snapshot;
+use spherojam_core::State;
 use spherojam_core::contact::{ContactOptions, EllipsoidFrame, SpheroidFrame, contact_spheroids};
-use spherojam_core::force::{Model, System};
-use spherojam_core::integrate::{DEFAULT_DT, Dynamics};
-use spherojam_core::neighbor::ListState;
-use spherojam_core::neighbor::{DEFAULT_SKIN, NeighborList};
 use spherojam_core::rng::{Xoshiro256pp, uniform_in, unit_quaternion, unit_vector};
-use spherojam_core::setup::{Mixture, sheared_mixture};
-use spherojam_core::simulation::Simulation;
-use spherojam_core::simulation::Snapshot;
-use spherojam_core::state::State;
+use spherojam_core::{DEFAULT_DT, Dynamics};
+use spherojam_core::{DEFAULT_SKIN, NeighborList};
 use spherojam_core::{Ellipsoid, Vec3};
+use spherojam_core::{Mixture, sheared_mixture};
+use spherojam_core::{Model, System};
 use spherojam_io::checkpoint::{self, Checkpoint};
 use std::path::{Path, PathBuf};
 

@@ -13,11 +13,11 @@ use crate::error::CliError;
 use serde_json::json;
 use spherojam_backends::BackendKind;
 use spherojam_backends::simd_backend::SimdLane;
-use spherojam_core::contact::lane::Lane;
-use spherojam_core::force::{Frames, SpheroidFrames};
+use spherojam_core::Simulation;
+use spherojam_core::backend::lane::Lane;
+use spherojam_core::backend::{Frames, SpheroidFrames};
+use spherojam_core::backend::{Pipeline, PipelineStats, STAGES};
 use spherojam_core::math::Vec3;
-use spherojam_core::pipeline::{Pipeline, PipelineStats, STAGES};
-use spherojam_core::simulation::Simulation;
 use spherojam_workloads::{Packing, bench_simulation};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -70,11 +70,11 @@ fn fresh_simulation(
     n: usize,
     kind: BackendKind,
     threads: usize,
-) -> Result<spherojam_core::simulation::Simulation, CliError> {
-    use spherojam_core::force::Model;
-    use spherojam_core::integrate::{DEFAULT_DT, Dynamics};
-    use spherojam_core::neighbor::{DEFAULT_SKIN, NeighborList};
-    use spherojam_core::setup::{Mixture, sheared_mixture};
+) -> Result<spherojam_core::Simulation, CliError> {
+    use spherojam_core::Model;
+    use spherojam_core::{DEFAULT_DT, Dynamics};
+    use spherojam_core::{DEFAULT_SKIN, NeighborList};
+    use spherojam_core::{Mixture, sheared_mixture};
     let (alpha, phi) = packing.params();
     let (sys, state) = sheared_mixture(
         &Mixture::new(n, phi, alpha),
@@ -83,7 +83,7 @@ fn fresh_simulation(
         2017,
     )
     .map_err(|e| CliError::Input(e.to_string()))?;
-    let mut sim = spherojam_core::simulation::Simulation::new(
+    let mut sim = spherojam_core::Simulation::new(
         sys,
         state,
         NeighborList::new(DEFAULT_SKIN),

@@ -12,11 +12,11 @@ use crate::error::CliError;
 use crate::summary::summarize;
 use indicatif::{ProgressBar, ProgressStyle};
 use spherojam_backends::BackendKind;
-use spherojam_core::force::{SerialBackend, System};
-use spherojam_core::neighbor::NeighborList;
-use spherojam_core::observe::Sample;
-use spherojam_core::setup::sheared_mixture;
-use spherojam_core::simulation::Simulation;
+use spherojam_core::NeighborList;
+use spherojam_core::Sample;
+use spherojam_core::Simulation;
+use spherojam_core::sheared_mixture;
+use spherojam_core::{SerialBackend, System};
 use spherojam_io::checkpoint::{self, Checkpoint};
 use spherojam_io::gsd::Trajectory;
 use spherojam_io::per_particle::{CONTACTS, CONTACTS_HEADER, PerParticle};
@@ -513,7 +513,7 @@ fn check_init(res: &Resolved) -> Result<(), CliError> {
     let Some(init) = &res.init else { return Ok(()) };
     let mut sim = simulation(res)?;
     let (_, t) = sim.forces();
-    if t.max_overlap > 1.0 - spherojam_core::simulation::MIN_MU {
+    if t.max_overlap > 1.0 - spherojam_core::MIN_MU {
         let (i, j) = t.deepest_pair;
         return Err(CliError::Input(format!(
             "init: {}: particles {i} and {j} overlap too deeply (mu = {:.3e}) for soft spheroids of this run's sizes: check alpha and size_ratio",
@@ -591,7 +591,7 @@ fn execute(
     let mut first = true;
     // Length of timeseries.csv before a closing row off the sampling schedule (0: none).
     let mut ts_base = 0;
-    let fail = |e: spherojam_core::simulation::SimError| {
+    let fail = |e: spherojam_core::SimError| {
         CliError::Input(format!("{e}; the last good checkpoint is in {}", dir.display()))
     };
     loop {

@@ -12,14 +12,14 @@
 
 use crate::error::CliError;
 use serde_json::{Value, json};
-use spherojam_core::force::{Dissipation, Model, SerialBackend, System};
-use spherojam_core::integrate::Dynamics;
-use spherojam_core::lees_edwards::LeesEdwards;
-use spherojam_core::neighbor::{DEFAULT_SKIN, NeighborList};
-use spherojam_core::simulation::Simulation;
-use spherojam_core::species::{Species, SpeciesTable};
-use spherojam_core::state::State;
+use spherojam_core::Dynamics;
+use spherojam_core::LeesEdwards;
+use spherojam_core::Simulation;
+use spherojam_core::State;
+use spherojam_core::{DEFAULT_SKIN, NeighborList};
+use spherojam_core::{Dissipation, Model, SerialBackend, System};
 use spherojam_core::{Ellipsoid, Mat3, Quat, Vec3};
+use spherojam_core::{Species, SpeciesTable};
 use std::path::PathBuf;
 
 /// Arguments of `spherojam validate`.

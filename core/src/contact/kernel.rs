@@ -177,7 +177,7 @@ impl<L: Lane> Iteration<L> {
 }
 
 /// Finds the maximiser in `[0, 1]` per lane, starting from `x0`, by the rules of
-/// [`super::solve`]. Lanes set in `rejected` are frozen from the start; with
+/// `contact::solve`. Lanes set in `rejected` are frozen from the start; with
 /// `reject_separated`, a lane whose iterate has `F >= 1` is rejected and frozen. The first
 /// evaluation may certify a root ([`Objective::eval_first`]): one evaluation for a warm start
 /// near the root.

@@ -13,22 +13,22 @@
 //! * torques about each centre `tau_A = (r_C - r_A) x f_A`, `tau_B = (r_C - r_B) x f_B`: the
 //!   lever goes to the *scaled* contact point, which makes them the exact `-dV/dtheta`.
 //!
-//! `lambda` is found by a safeguarded, bracketed Newton iteration on `F'` (see [`solve`]),
+//! `lambda` is found by a safeguarded, bracketed Newton iteration on `F'` (module `solve`),
 //! which terminates in a bounded number of steps for any finite input. Two paths compute
-//! `F'`: [`spheroid`] from the four invariants `r.r, r.u_A, r.u_B, u_A.u_B` (no 3x3 inverse per
-//! iteration), and [`general`] with 3x3 matrices for triaxial ellipsoids. Both are plain
+//! `F'`: `spheroid` from the four invariants `r.r, r.u_A, r.u_B, u_A.u_B` (no 3x3 inverse per
+//! iteration), and `general` with 3x3 matrices for triaxial ellipsoids. Both are plain
 //! functions over plain data, usable from any backend and from `no_std` code.
 //!
 //! The spheroid path, the iteration and the assembly of the contact are written once, generic
-//! over a [`lane::Lane`], in [`kernel`]: the scalar functions here are its `f64`
+//! over a `Lane`, in [`crate::backend::kernel`]: the scalar functions here are its `f64`
 //! instantiation, and the SIMD backends run the same code on `f64x4` (feature `simd`).
 
 mod common;
-pub mod general;
-pub mod kernel;
-pub mod lane;
-pub mod solve;
-pub mod spheroid;
+mod general;
+pub(crate) mod kernel;
+pub(crate) mod lane;
+mod solve;
+mod spheroid;
 
 use crate::math::{Real, Vec3};
 use crate::orientation::Quat;
