@@ -273,7 +273,7 @@ pub struct RunArgs {
 /// Reads and parses a TOML configuration file.
 pub fn read_config_file(path: &Path) -> Result<RunConfig, CliError> {
     let text = std::fs::read_to_string(path)
-        .map_err(|source| CliError::Read { path: path.to_path_buf(), source })?;
+        .map_err(|source| CliError::read(path.to_path_buf(), source))?;
     parse_config(&text, &path.display().to_string())
 }
 

@@ -70,8 +70,7 @@ pub fn read(path: &Path) -> Result<InitState, CliError> {
     } else {
         path.to_path_buf()
     };
-    let bytes =
-        std::fs::read(&file).map_err(|source| CliError::Read { path: file.clone(), source })?;
+    let bytes = std::fs::read(&file).map_err(|source| CliError::read(file.clone(), source))?;
     if bytes.starts_with(&0x65DF_65DF_65DF_65DFu64.to_le_bytes()) {
         return from_gsd(path, &file, &bytes);
     }

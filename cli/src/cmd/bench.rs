@@ -222,7 +222,7 @@ pub fn run(a: &BenchArgs) -> Result<(), CliError> {
         let stages: Vec<_> = stages.iter().map(Stages::json).collect();
         let v = json!({"instruction_set": crate::cmd::run::instruction_set(), "packing": packing.name(), "threads": a.threads, "rows": rows, "stages": stages, "peak_rss_mib": peak});
         std::fs::write(p, serde_json::to_string_pretty(&v).expect("json") + "\n")
-            .map_err(|source| CliError::Write { path: p.clone(), source })?;
+            .map_err(|source| CliError::write(p.clone(), source))?;
     }
     Ok(())
 }

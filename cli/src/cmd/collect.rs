@@ -58,7 +58,7 @@ fn run_dirs(root: &Path) -> Result<Vec<PathBuf>, CliError> {
     let manifest = root.join("manifest.csv");
     if manifest.exists() {
         let text = std::fs::read_to_string(&manifest)
-            .map_err(|source| CliError::Read { path: manifest.clone(), source })?;
+            .map_err(|source| CliError::read(manifest.clone(), source))?;
         return Ok(text
             .lines()
             .skip(1)
@@ -66,8 +66,8 @@ fn run_dirs(root: &Path) -> Result<Vec<PathBuf>, CliError> {
             .map(|d| root.join(d))
             .collect());
     }
-    let rd = std::fs::read_dir(root)
-        .map_err(|source| CliError::Read { path: root.to_path_buf(), source })?;
+    let rd =
+        std::fs::read_dir(root).map_err(|source| CliError::read(root.to_path_buf(), source))?;
     let mut out: Vec<PathBuf> =
         rd.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.join(RUN_TOML).exists()).collect();
     out.sort();
@@ -89,8 +89,7 @@ pub fn row(dir: &Path) -> Result<Option<String>, CliError> {
         return Ok(None);
     }
     let tp = dir.join(RUN_TOML);
-    let text = std::fs::read_to_string(&tp)
-        .map_err(|source| CliError::Read { path: tp.clone(), source })?;
+    let text = std::fs::read_to_string(&tp).map_err(|source| CliError::read(tp.clone(), source))?;
     let c: RunConfig = parse_config(&text, &tp.display().to_string())?;
     let protocol = run_protocol(&text, &c)
         .ok_or_else(|| {
@@ -150,9 +149,7 @@ pub fn run(args: &CollectArgs) -> Result<(), CliError> {
         ));
     }
     match &args.output {
-        Some(p) => {
-            std::fs::write(p, out).map_err(|source| CliError::Write { path: p.clone(), source })
-        }
+        Some(p) => std::fs::write(p, out).map_err(|source| CliError::write(p.clone(), source)),
         None => {
             print!("{out}");
             Ok(())

@@ -121,7 +121,7 @@ fn evaluate(case: &Value, index: usize) -> Result<(String, Value), CliError> {
 /// Runs the command.
 pub fn run(args: &ContactArgs) -> Result<(), CliError> {
     let text = std::fs::read_to_string(&args.cases)
-        .map_err(|source| CliError::Read { path: args.cases.clone(), source })?;
+        .map_err(|source| CliError::read(args.cases.clone(), source))?;
     let doc: Value = serde_json::from_str(&text)
         .map_err(|e| CliError::Input(format!("{}: not valid JSON ({e})", args.cases.display())))?;
     let cases = doc.get("cases").and_then(Value::as_array).ok_or_else(|| {
@@ -140,7 +140,7 @@ pub fn run(args: &ContactArgs) -> Result<(), CliError> {
     let text = serde_json::to_string_pretty(&out).expect("JSON of finite numbers");
     match &args.output {
         Some(path) => std::fs::write(path, text + "\n")
-            .map_err(|source| CliError::Write { path: path.clone(), source }),
+            .map_err(|source| CliError::write(path.clone(), source)),
         None => {
             println!("{text}");
             Ok(())

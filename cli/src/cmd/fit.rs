@@ -127,7 +127,7 @@ fn fit_err(e: spherojam_analysis::fit::FitError) -> CliError {
 fn write_json(path: &Option<PathBuf>, v: &serde_json::Value) -> Result<(), CliError> {
     if let Some(p) = path {
         std::fs::write(p, serde_json::to_string_pretty(v).expect("json") + "\n")
-            .map_err(|source| CliError::Write { path: p.clone(), source })?;
+            .map_err(|source| CliError::write(p.clone(), source))?;
     }
     Ok(())
 }

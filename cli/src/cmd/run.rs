@@ -112,14 +112,14 @@ fn run_toml(res: &Resolved, backend: &str) -> String {
 
 fn werr(path: &Path) -> impl Fn(std::io::Error) -> CliError + use<> {
     let path = path.to_path_buf();
-    move |source| CliError::Write { path: path.clone(), source }
+    move |source| CliError::write(path.clone(), source)
 }
 
 fn open_append(path: &Path, len: u64) -> Result<BufWriter<File>, CliError> {
     let f = OpenOptions::new()
         .write(true)
         .open(path)
-        .map_err(|source| CliError::Read { path: path.to_path_buf(), source })?;
+        .map_err(|source| CliError::read(path.to_path_buf(), source))?;
     let have = f.metadata().map_err(werr(path))?.len();
     if have < len {
         return Err(CliError::Input(format!(
@@ -193,7 +193,7 @@ pub fn run(protocol: Protocol, args: &RunArgs) -> Result<(), CliError> {
         Some(dir) => {
             let path = dir.join(RUN_TOML);
             let text = std::fs::read_to_string(&path)
-                .map_err(|source| CliError::Read { path: path.clone(), source })?;
+                .map_err(|source| CliError::read(path.clone(), source))?;
             let other = if protocol == Protocol::Shear { Protocol::Relax } else { Protocol::Shear };
             let cfg: RunConfig = parse_config(&text, &path.display().to_string())?;
             if run_protocol(&text, &cfg) == Some(other) {

@@ -253,9 +253,7 @@ pub fn run(a: &ValidateArgs) -> Result<(), CliError> {
     };
     let text = serde_json::to_string_pretty(&json!({"rows": rows})).expect("json") + "\n";
     match &a.json {
-        Some(p) => {
-            std::fs::write(p, text).map_err(|source| CliError::Write { path: p.clone(), source })
-        }
+        Some(p) => std::fs::write(p, text).map_err(|source| CliError::write(p.clone(), source)),
         None => {
             print!("{text}");
             Ok(())

@@ -113,10 +113,7 @@ pub fn render_with_size(spec: &PlotSpec, path: &Path, size: (u32, u32)) -> Resul
         )));
     }
     let prepared = prepare(spec)?;
-    let werr = |msg: String| CliError::Write {
-        path: path.to_path_buf(),
-        source: std::io::Error::other(msg),
-    };
+    let werr = |msg: String| CliError::write(path, std::io::Error::other(msg));
     let bytes = match format {
         Format::Png => {
             ensure_font()?;
@@ -140,8 +137,7 @@ pub fn render_with_size(spec: &PlotSpec, path: &Path, size: (u32, u32)) -> Resul
             text.into_bytes()
         }
     };
-    std::fs::write(path, bytes)
-        .map_err(|source| CliError::Write { path: path.to_path_buf(), source })
+    std::fs::write(path, bytes).map_err(|source| CliError::write(path.to_path_buf(), source))
 }
 
 fn ensure_font() -> Result<(), CliError> {

@@ -80,19 +80,18 @@ struct Claim(#[allow(dead_code)] std::fs::File);
 /// Claims point `index` of the sweep in `dir`: `None` when another process holds it.
 fn claim(dir: &Path, index: usize) -> Result<Option<Claim>, CliError> {
     let claims = dir.join(".claims");
-    std::fs::create_dir_all(&claims)
-        .map_err(|source| CliError::Write { path: claims.clone(), source })?;
+    std::fs::create_dir_all(&claims).map_err(|source| CliError::write(claims.clone(), source))?;
     let path = claims.join(format!("p{index:04}.lock"));
     let file = std::fs::OpenOptions::new()
         .create(true)
         .truncate(false)
         .write(true)
         .open(&path)
-        .map_err(|source| CliError::Write { path: path.clone(), source })?;
+        .map_err(|source| CliError::write(path.clone(), source))?;
     match file.try_lock() {
         Ok(()) => Ok(Some(Claim(file))),
         Err(std::fs::TryLockError::WouldBlock) => Ok(None),
-        Err(std::fs::TryLockError::Error(source)) => Err(CliError::Write { path, source }),
+        Err(std::fs::TryLockError::Error(source)) => Err(CliError::write(path, source)),
     }
 }
 

@@ -57,16 +57,15 @@ fn utf8_path<'a>(p: &'a Path, what: &str) -> Result<&'a str, CliError> {
 /// The job-array script of the sweep, and the log directory it writes to (created here, since
 /// SLURM opens each task's output file before the script runs).
 pub(super) fn slurm_script(sweep: &Sweep, spec: &Path) -> Result<String, CliError> {
-    let exe = std::env::current_exe()
-        .map_err(|source| CliError::Read { path: "spherojam executable".into(), source })?;
-    let spec = std::fs::canonicalize(spec)
-        .map_err(|source| CliError::Read { path: spec.to_path_buf(), source })?;
+    let exe =
+        std::env::current_exe().map_err(|source| CliError::read("spherojam executable", source))?;
+    let spec =
+        std::fs::canonicalize(spec).map_err(|source| CliError::read(spec.to_path_buf(), source))?;
     let dir = std::path::absolute(&sweep.dir).unwrap_or(sweep.dir.clone());
     let logs = dir.join("slurm-logs");
     let (exe_s, spec_s, logs_s) =
         (utf8_path(&exe, "executable")?, utf8_path(&spec, "spec")?, utf8_path(&logs, "log")?);
-    std::fs::create_dir_all(&logs)
-        .map_err(|source| CliError::Write { path: logs.clone(), source })?;
+    std::fs::create_dir_all(&logs).map_err(|source| CliError::write(logs.clone(), source))?;
     let sl = &sweep.slurm;
     let cpus = sl.cpus_per_task.unwrap_or(1);
     let mut s = String::from("#!/bin/bash\n");

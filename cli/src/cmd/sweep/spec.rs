@@ -122,7 +122,7 @@ impl Sweep {
     pub fn load(spec_path: &Path) -> Result<Sweep, CliError> {
         let origin = spec_path.display().to_string();
         let text = std::fs::read_to_string(spec_path)
-            .map_err(|source| CliError::Read { path: spec_path.to_path_buf(), source })?;
+            .map_err(|source| CliError::read(spec_path.to_path_buf(), source))?;
         let spec: Spec = toml::from_str(&text).map_err(|e| {
             CliError::Input(format!("{origin}: {}", e.message().replace('\n', " ")))
         })?;
@@ -292,7 +292,7 @@ impl Sweep {
             );
         }
         std::fs::create_dir_all(&self.dir)
-            .map_err(|source| CliError::Write { path: self.dir.clone(), source })?;
+            .map_err(|source| CliError::write(self.dir.clone(), source))?;
         Ok(spherojam_io::checkpoint::write_atomic(&self.dir, "manifest.csv", out.as_bytes())?)
     }
 }
