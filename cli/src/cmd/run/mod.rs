@@ -10,30 +10,32 @@
 use crate::config::{CheckpointEvery, Protocol, Resolved, RunArgs, RunConfig, parse_config};
 use crate::error::CliError;
 use crate::summary::summarize;
-use indicatif::{ProgressBar, ProgressStyle};
-use spherojam_backends::BackendKind;
 use spherojam_core::NeighborList;
-use spherojam_core::Sample;
 use spherojam_core::Simulation;
 use spherojam_core::sheared_mixture;
 use spherojam_core::{SerialBackend, System};
 use spherojam_io::checkpoint::{self, Checkpoint};
-use spherojam_io::gsd::Trajectory;
-use spherojam_io::per_particle::{CONTACTS, CONTACTS_HEADER, PerParticle};
+use spherojam_io::per_particle::CONTACTS;
 use spherojam_io::summary::SUMMARY;
 use spherojam_io::table::{LastLine, TIMESERIES, TimeSeries};
-use spherojam_io::xyz;
-use std::fs::{File, OpenOptions};
-use std::io::{BufWriter, IsTerminal, Write};
-use std::path::{Path, PathBuf};
+use std::io::Write;
+use std::path::Path;
 use std::time::Instant;
 
-/// Files of a run directory.
+mod backend;
+mod meta;
+mod outputs;
+
+pub use backend::choose_backend;
+use meta::run_toml;
+pub use meta::{instruction_set, run_protocol};
+use outputs::{Outputs, Progress, werr};
+
+/// The run's configuration, the file `--config` and `--resume` read.
 pub const RUN_TOML: &str = "run.toml";
-/// Time series.
-/// Snapshots.
+/// The snapshots (extended XYZ).
 pub const SNAPSHOTS: &str = "snapshots.xyz";
-/// Summary.
+/// Every file spherojam writes into a run directory (what `--force` may replace).
 const OURS: [&str; 8] = [
     RUN_TOML,
     TIMESERIES,
@@ -44,148 +46,6 @@ const OURS: [&str; 8] = [
     spherojam_io::gsd::FILE,
     CONTACTS,
 ];
-
-/// The instruction set the binary was compiled for.
-pub fn instruction_set() -> &'static str {
-    if cfg!(target_feature = "avx512f") {
-        "avx512f"
-    } else if cfg!(target_feature = "avx2") {
-        "avx2"
-    } else if cfg!(target_feature = "sse4.2") {
-        "sse4.2"
-    } else if cfg!(target_arch = "x86_64") {
-        "x86-64 baseline (sse2)"
-    } else if cfg!(target_arch = "aarch64") {
-        "aarch64 neon"
-    } else {
-        "portable"
-    }
-}
-
-fn utc_now() -> String {
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs())
-        .unwrap_or(0);
-    let (days, rem) = (secs / 86400, secs % 86400);
-    // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
-    let z = days as i64 + 719468;
-    let era = z.div_euclid(146097);
-    let doe = z - era * 146097;
-    let yoe = (doe - doe / 1460 + doe / 36524 - doe / 146096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + i64::from(m <= 2);
-    format!("{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z", rem / 3600, rem / 60 % 60, rem % 60)
-}
-
-/// The protocol of a run.toml that spherojam wrote: its `protocol` key, or for files written
-/// before the key existed the first line (`# spherojam shear run: ...`, see [`run_toml`]);
-/// `None` for any other file.
-pub fn run_protocol(text: &str, cfg: &RunConfig) -> Option<Protocol> {
-    let named =
-        |name: &str| [Protocol::Shear, Protocol::Relax].into_iter().find(|p| p.name() == name);
-    if !text.starts_with("# spherojam ") {
-        return None;
-    }
-    match &cfg.protocol {
-        Some(p) => named(p),
-        None => [Protocol::Shear, Protocol::Relax]
-            .into_iter()
-            .find(|p| text.starts_with(&format!("# spherojam {} run", p.name()))),
-    }
-}
-
-fn run_toml(res: &Resolved, backend: &str) -> String {
-    let body = toml::to_string(&res.config).expect("config serialises");
-    format!(
-        "# spherojam {} run: rerun with `spherojam {} --config run.toml --out NEW_DIR`\n# program = \"spherojam {}\"\n# backend = \"{backend}\"\n# instruction_set = \"{}\"\n# started = \"{}\"\n{body}",
-        res.protocol.name(),
-        res.protocol.name(),
-        env!("CARGO_PKG_VERSION"),
-        instruction_set(),
-        utc_now()
-    )
-}
-
-fn werr(path: &Path) -> impl Fn(std::io::Error) -> CliError + use<> {
-    let path = path.to_path_buf();
-    move |source| CliError::write(path.clone(), source)
-}
-
-fn open_append(path: &Path, len: u64) -> Result<BufWriter<File>, CliError> {
-    let f = OpenOptions::new()
-        .write(true)
-        .open(path)
-        .map_err(|source| CliError::read(path.to_path_buf(), source))?;
-    let have = f.metadata().map_err(werr(path))?.len();
-    if have < len {
-        return Err(CliError::Input(format!(
-            "{} is shorter ({have} bytes) than at the last checkpoint ({len} bytes): the output was truncated; rerun with --force",
-            path.display()
-        )));
-    }
-    f.set_len(len).map_err(werr(path))?;
-    let mut f = f;
-    std::io::Seek::seek(&mut f, std::io::SeekFrom::End(0)).map_err(werr(path))?;
-    Ok(BufWriter::new(f))
-}
-
-/// Progress reporting: a bar on a terminal, plain lines otherwise, nothing with `--quiet`.
-struct Progress {
-    bar: Option<ProgressBar>,
-    plain: bool,
-    total: u64,
-    started: Instant,
-    last_line: Instant,
-    start_step: u64,
-}
-
-impl Progress {
-    fn new(quiet: bool, total: u64, start_step: u64) -> Self {
-        let tty = std::io::stderr().is_terminal();
-        let bar = (!quiet && tty).then(|| {
-            let b = ProgressBar::new(total);
-            b.set_style(
-                ProgressStyle::with_template("{bar:30} {pos}/{len} steps {msg} ETA {eta}")
-                    .unwrap_or_else(|_| ProgressStyle::default_bar()),
-            );
-            b.set_position(start_step);
-            b
-        });
-        Progress {
-            bar,
-            plain: !quiet && !tty,
-            total,
-            started: Instant::now(),
-            last_line: Instant::now(),
-            start_step,
-        }
-    }
-
-    fn update(&mut self, step: u64, strain: f64, p: f64) {
-        let rate = (step - self.start_step) as f64 / self.started.elapsed().as_secs_f64().max(1e-9);
-        if let Some(b) = &self.bar {
-            b.set_position(step.min(self.total));
-            b.set_message(format!("strain {strain:.4} | {rate:.0} steps/s | p {p:.3e}"));
-        } else if self.plain && self.last_line.elapsed().as_secs_f64() >= 30.0 {
-            self.last_line = Instant::now();
-            let eta = self.total.saturating_sub(step) as f64 / rate.max(1e-9);
-            eprintln!(
-                "spherojam: step {step}/{} strain {strain:.4} {rate:.0} steps/s p {p:.3e} ETA {eta:.0} s",
-                self.total
-            );
-        }
-    }
-
-    fn finish(&self) {
-        if let Some(b) = &self.bar {
-            b.finish_and_clear();
-        }
-    }
-}
 
 /// `spherojam shear` / `spherojam relax`.
 pub fn run(protocol: Protocol, args: &RunArgs) -> Result<(), CliError> {
@@ -337,150 +197,6 @@ fn prepare_dir(dir: &Path, force: bool) -> Result<(), CliError> {
             dir.display()
         ))
     })
-}
-
-/// The output files of a run directory, open for appending: the time series, the snapshots and,
-/// on request, the GSD trajectory and the contact table.
-struct Outputs {
-    dir: PathBuf,
-    ts: BufWriter<File>,
-    sn: BufWriter<File>,
-    traj: Option<Trajectory>,
-    contacts: Option<BufWriter<File>>,
-    per_particle: bool,
-}
-
-impl Outputs {
-    /// Creates the files of a new run (with their headers).
-    fn create(dir: &Path, c: &RunConfig) -> Result<Outputs, CliError> {
-        let create = |name: &str| {
-            let path = dir.join(name);
-            File::create(&path).map(BufWriter::new).map_err(werr(&path))
-        };
-        let mut ts = create(TIMESERIES)?;
-        TimeSeries::write_header(&mut ts).map_err(werr(&dir.join(TIMESERIES)))?;
-        let traj = match c.gsd {
-            true => Some(Trajectory::create(&dir.join(spherojam_io::gsd::FILE), c.per_particle)?),
-            false => None,
-        };
-        let contacts = match c.per_particle {
-            true => {
-                let mut f = create(CONTACTS)?;
-                writeln!(f, "{CONTACTS_HEADER}").map_err(werr(&dir.join(CONTACTS)))?;
-                Some(f)
-            }
-            false => None,
-        };
-        let sn = create(SNAPSHOTS)?;
-        Ok(Outputs { dir: dir.into(), ts, sn, traj, contacts, per_particle: c.per_particle })
-    }
-
-    /// Opens the files of a run resumed from `ck`, cut to the lengths it recorded; `sim`
-    /// (at the checkpoint's system) checks the GSD trajectory's frames.
-    fn resume(
-        dir: &Path,
-        c: &RunConfig,
-        ck: &Checkpoint,
-        sim: &Simulation,
-    ) -> Result<Outputs, CliError> {
-        let ts = open_append(&dir.join(TIMESERIES), ck.timeseries_len)?;
-        let sn = open_append(&dir.join(SNAPSHOTS), ck.snapshots_len)?;
-        let traj = match c.gsd {
-            true => Some(Trajectory::resume(
-                &dir.join(spherojam_io::gsd::FILE),
-                ck.trajectory_len,
-                &sim.sys,
-                &sim.state,
-                c.per_particle,
-            )?),
-            false => None,
-        };
-        let contacts = match c.per_particle {
-            true => Some(open_append(&dir.join(CONTACTS), ck.contacts_len)?),
-            false => None,
-        };
-        Ok(Outputs { dir: dir.into(), ts, sn, traj, contacts, per_particle: c.per_particle })
-    }
-
-    fn err(&self, name: &str) -> impl Fn(std::io::Error) -> CliError + use<> {
-        werr(&self.dir.join(name))
-    }
-
-    /// Flushes every file; with `sync`, also to disk.
-    fn flush(&mut self, sync: bool) -> Result<(), CliError> {
-        let (e_ts, e_sn, e_ct) = (self.err(TIMESERIES), self.err(SNAPSHOTS), self.err(CONTACTS));
-        self.ts.flush().map_err(&e_ts)?;
-        self.sn.flush().map_err(&e_sn)?;
-        if sync {
-            self.ts.get_ref().sync_data().map_err(&e_ts)?;
-            self.sn.get_ref().sync_data().map_err(&e_sn)?;
-        }
-        if let Some(t) = &self.traj
-            && sync
-        {
-            t.sync()?;
-        }
-        if let Some(f) = &mut self.contacts {
-            f.flush().map_err(&e_ct)?;
-            if sync {
-                f.get_ref().sync_data().map_err(&e_ct)?;
-            }
-        }
-        Ok(())
-    }
-
-    /// Byte lengths of (time series, snapshots, trajectory frames, contacts) as written so far
-    /// (call after [`Outputs::flush`]).
-    fn lengths(&self) -> Result<(u64, u64, u64, u64), CliError> {
-        let len = |f: &BufWriter<File>, name: &str| {
-            f.get_ref().metadata().map(|m| m.len()).map_err(self.err(name))
-        };
-        let contacts = match &self.contacts {
-            Some(f) => len(f, CONTACTS)?,
-            None => 0,
-        };
-        let traj = self.traj.as_ref().map_or(0, Trajectory::data_end);
-        Ok((len(&self.ts, TIMESERIES)?, len(&self.sn, SNAPSHOTS)?, traj, contacts))
-    }
-
-    /// A checkpoint of `sim` with the given file lengths.
-    fn checkpoint(
-        config_toml: &str,
-        (ts, sn, traj, contacts): (u64, u64, u64, u64),
-        finished: bool,
-        sim: &Simulation,
-    ) -> Checkpoint {
-        Checkpoint {
-            config_toml: config_toml.into(),
-            timeseries_len: ts,
-            snapshots_len: sn,
-            trajectory_len: traj,
-            contacts_len: contacts,
-            finished,
-            snap: sim.snapshot(),
-        }
-    }
-
-    /// Writes one sample row.
-    fn sample(&mut self, s: &Sample) -> Result<(), CliError> {
-        TimeSeries::write_row(&mut self.ts, s).map_err(self.err(TIMESERIES))
-    }
-
-    /// Writes the present state as a snapshot frame (and GSD frame and contact rows).
-    fn snapshot(&mut self, sim: &mut Simulation) -> Result<(), CliError> {
-        let extra = self.per_particle.then(|| PerParticle::of(sim));
-        let (step, time) = (sim.step, sim.time);
-        let frame = xyz::frame(&sim.sys, &sim.state, time, step, extra.as_ref());
-        self.sn.write_all(frame.as_bytes()).map_err(self.err(SNAPSHOTS))?;
-        if let Some(t) = &mut self.traj {
-            t.append(&sim.sys, &sim.state, step, time, extra.as_ref())?;
-        }
-        if let (Some(f), Some(e)) = (&mut self.contacts, &extra) {
-            let e_ct = werr(&self.dir.join(CONTACTS));
-            f.write_all(e.contact_rows(step).as_bytes()).map_err(e_ct)?;
-        }
-        Ok(())
-    }
 }
 
 /// The simulation of a run at its start: the random state of its seed, or its `init` state.
@@ -660,65 +376,6 @@ fn execute(
         );
     }
     Ok(())
-}
-
-/// Installs the configured backend; `auto` times force evaluations of the run's own state
-/// with each compiled backend (the median of three to seven, after three to warm up) and
-/// keeps the fastest. Backends are bit-identical, so the
-/// choice changes speed only, never results.
-pub fn choose_backend(
-    sim: &mut Simulation,
-    name: &str,
-    threads: usize,
-    quiet: bool,
-) -> &'static str {
-    let kind = if name == "auto" {
-        let mut best: Option<(BackendKind, f64)> = None;
-        let mut report = Vec::new();
-        for kind in BackendKind::all() {
-            sim.set_backend(kind.make(threads));
-            // Three evaluations wake the pool's threads and fill the buffers; then the median
-            // of three to seven, timed one by one (seven unless that takes over 30 ms), so that
-            // one preempted or cold evaluation does not decide.
-            // Timed where the steps run (on the pool's thread for the rayon backends).
-            let mut times = sim.on_entry(|sim| {
-                let mut times = Vec::new();
-                let start = Instant::now();
-                for k in 0.. {
-                    let timed = times.len();
-                    if timed >= 7 || (timed >= 3 && start.elapsed().as_secs_f64() > 0.03) {
-                        break;
-                    }
-                    let t = Instant::now();
-                    sim.invalidate_forces();
-                    let _ = sim.forces();
-                    if k >= 3 {
-                        times.push(t.elapsed().as_secs_f64());
-                    }
-                }
-                times
-            });
-            times.sort_by(f64::total_cmp);
-            let per = times[times.len() / 2];
-            report.push(format!("{} {:.3} ms", kind.name(), 1e3 * per));
-            if best.is_none_or(|(_, b)| per < b) {
-                best = Some((kind, per));
-            }
-        }
-        let kind = best.map(|b| b.0).unwrap_or(BackendKind::Serial);
-        if !quiet {
-            eprintln!(
-                "spherojam: backend auto chose {} (per force evaluation: {})",
-                kind.name(),
-                report.join(", ")
-            );
-        }
-        kind
-    } else {
-        name.parse().unwrap_or(BackendKind::Serial)
-    };
-    sim.set_backend(kind.make(threads));
-    kind.name()
 }
 
 fn write_summary(res: &Resolved, dir: &Path) -> Result<(), CliError> {
