@@ -252,23 +252,33 @@ pub(crate) fn ordered_gather(results: &[Option<Gather>], inc: &Incidence, out: &
         .enumerate()
         .with_min_len(64)
         .for_each(|(p, ((f_out, t_out), c_out))| {
-            // Same operations, same order as the serial scatter (which starts from zero).
-            let (mut f, mut t, mut c) = (Vec3::zeros(), Vec3::zeros(), 0);
-            for &item in &inc.items[inc.start[p] as usize..inc.start[p + 1] as usize] {
-                let k = (item & !SECOND) as usize;
-                if let Some(pf) = &results[k] {
-                    if item & SECOND == 0 {
-                        f += pf.f_i;
-                        t += pf.tau_i;
-                    } else {
-                        f -= pf.f_i;
-                        t += pf.tau_j;
-                    }
-                    c += 1;
-                }
-            }
-            (*f_out, *t_out, *c_out) = (f, t, c);
+            let items = &inc.items[inc.start[p] as usize..inc.start[p + 1] as usize];
+            (*f_out, *t_out, *c_out) = ordered_sum(items, |k| results[k].as_ref());
         });
+}
+
+/// One particle's force, torque and contact count from its `items` (pair indices in increasing
+/// order, [`SECOND`] set where it is the pair's `j`) and `result(k)`, pair `k`'s result if it
+/// was emitted: the serial scatter's operations in its order, from zero.
+#[inline]
+pub(crate) fn ordered_sum<'a>(
+    items: &[u32],
+    result: impl Fn(usize) -> Option<&'a Gather>,
+) -> (Vec3, Vec3, u32) {
+    let (mut f, mut t, mut c) = (Vec3::zeros(), Vec3::zeros(), 0);
+    for &item in items {
+        if let Some(pf) = result((item & !SECOND) as usize) {
+            if item & SECOND == 0 {
+                f += pf.f_i;
+                t += pf.tau_i;
+            } else {
+                f -= pf.f_i;
+                t += pf.tau_j;
+            }
+            c += 1;
+        }
+    }
+    (f, t, c)
 }
 
 impl ForceBackend for RayonBackend {

@@ -10,7 +10,7 @@
 //! totals (a count and a maximum with the earliest pair winning ties) do not depend on the
 //! order at all.
 
-use crate::rayon_backend::{Gather, SECOND};
+use crate::rayon_backend::{Gather, SECOND, ordered_sum};
 use rayon::prelude::*;
 use spherojam_core::NeighborList;
 use spherojam_core::State;
@@ -208,25 +208,15 @@ impl Segments {
         }
         tasks.into_par_iter().for_each(|(a, ps, b0, f, t, c)| {
             for (b, &p) in ps.iter().enumerate() {
-                let (mut fs, mut ts, mut cs) = (Vec3::zeros(), Vec3::zeros(), 0);
                 let b = b0 + b;
-                for &item in &items[start[b] as usize..start[b + 1] as usize] {
-                    let k = (item & !SECOND) as usize;
-                    if pairs[k].mu >= 1.0 {
-                        continue;
-                    }
-                    let g = results[k].as_ref().expect("an emitted pair has a result");
-                    if item & SECOND == 0 {
-                        fs += g.f_i;
-                        ts += g.tau_i;
-                    } else {
-                        fs -= g.f_i;
-                        ts += g.tau_j;
-                    }
-                    cs += 1;
-                }
+                let mine = &items[start[b] as usize..start[b + 1] as usize];
+                // Emitted unless `mu >= 1` (a NaN `mu` is emitted, as in the pipeline).
+                let emitted = |k: usize| match pairs[k].mu >= 1.0 {
+                    true => None,
+                    false => Some(results[k].as_ref().expect("an emitted pair has a result")),
+                };
                 let q = p as usize - a;
-                (f[q], t[q], c[q]) = (fs, ts, cs);
+                (f[q], t[q], c[q]) = ordered_sum(mine, emitted);
             }
         });
         let mut total = ForceTotals::default();
