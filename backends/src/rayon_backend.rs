@@ -1,11 +1,13 @@
 //! The rayon backend: pair solves in parallel, in blocks of [`TOTALS_BLOCK`] list entries,
 //! into a buffer and each block's partial totals; then a parallel per-particle gather that
 //! adds each particle's contributions in increasing pair index, and the block totals in block
-//! order. Every floating-point sum is taken in the same order as the serial backend, so
+//! order (on the steps that sum only the overlap guard, the segmented scatter of
+//! `segments.rs` instead). Every floating-point sum is taken in the same order as the serial backend, so
 //! the results are bit-identical to it for every thread count. Neighbour-list builds split the
 //! per-particle searches over threads and concatenate them in particle order (the same list).
 //! Below [`PARALLEL_MIN_PAIRS`] pairs everything runs inline on the calling thread.
 
+use crate::segments::{SEGMENTS_PER_THREAD, ScalarPass, Segments};
 use rayon::prelude::*;
 use spherojam_core::LeesEdwards;
 use spherojam_core::SpeciesTable;
@@ -151,6 +153,7 @@ pub struct RayonBackend {
     spheroids: SpheroidFrames,
     ellipsoids: EllipsoidFrames,
     gather: PairResults,
+    segments: Segments,
 }
 
 impl RayonBackend {
@@ -162,6 +165,7 @@ impl RayonBackend {
             spheroids: SpheroidFrames::default(),
             ellipsoids: EllipsoidFrames::default(),
             gather: PairResults::default(),
+            segments: Segments::default(),
         }
     }
 
@@ -298,6 +302,25 @@ impl ForceBackend for RayonBackend {
             return self.serial.compute(sys, state, list, out, which);
         }
         let spheroids = sys.species.all_spheroids();
+        if which == Totals::Guard {
+            // Steps off the sampling schedule: the segmented scatter.
+            self.segments.update(list, state.len(), SEGMENTS_PER_THREAD * self.threads());
+            if self.segments.usable() {
+                let RayonBackend { exec, spheroids: sf, ellipsoids: ef, segments, .. } = self;
+                let n = state.len();
+                return exec.pool().install(|| {
+                    if spheroids {
+                        par_prepare(sf, &sys.species, state);
+                        let pass = ScalarPass { frames: &*sf, sys, state };
+                        segments.scatter(&pass, n, list, out)
+                    } else {
+                        par_prepare(ef, &sys.species, state);
+                        let pass = ScalarPass { frames: &*ef, sys, state };
+                        segments.scatter(&pass, n, list, out)
+                    }
+                });
+            }
+        }
         self.gather.incidence.update(list, state.len());
         let RayonBackend { exec, spheroids: sf, ellipsoids: ef, gather, .. } = self;
         exec.pool().install(|| {

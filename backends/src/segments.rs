@@ -1,4 +1,4 @@
-//! The segmented scatter of `rayon-simd`, for the force evaluations that sum only the overlap
+//! The segmented scatter of `rayon` and `rayon-simd`, for the force evaluations that sum only the overlap
 //! guard ([`Totals::Guard`], every step that is not sampled): the list, sorted by its first
 //! particle `i`, is cut into segments at particle boundaries, one task each. A particle that
 //! only pairs within its own segment (most of them) gets its contributions added as the
@@ -11,15 +11,21 @@
 //! order at all.
 
 use crate::rayon_backend::{Gather, SECOND, ordered_sum};
+use crate::simd_backend::SimdLane;
 use rayon::prelude::*;
-use spherojam_core::NeighborList;
 use spherojam_core::State;
-use spherojam_core::backend::Pipeline;
+use spherojam_core::backend::{Frames, PairForce, Pipeline, pair_force};
 use spherojam_core::contact::SpheroidFrame;
 use spherojam_core::math::Vec3;
 use spherojam_core::{ForceOutput, ForceTotals, System, Totals};
+use spherojam_core::{NeighborList, PairEntry};
 use std::cell::RefCell;
 use std::thread::LocalKey;
+
+/// Segments per pool thread: more balance the
+/// load better but make more boundary particles; one was the fastest at N = 16384 on 2 threads
+/// (README).
+pub(crate) const SEGMENTS_PER_THREAD: usize = 1;
 
 /// The cut of a list into segments and the incidence of its boundary particles.
 #[derive(Debug, Default)]
@@ -121,19 +127,16 @@ impl Segments {
         self.sorted
     }
 
-    /// The pair pass of the guard-only evaluation on the current rayon pool: the pipeline per
-    /// segment with the direct scatter, then the boundary particles' ordered sums. Writes every
-    /// entry of `out`; returns the guard's totals.
+    /// The pair pass of the guard-only evaluation of `n` particles on the current rayon pool:
+    /// `pass` per segment with the direct scatter, then the boundary particles' ordered sums.
+    /// Writes every entry of `out`; returns the guard's totals.
     pub(crate) fn scatter(
         &mut self,
-        pipeline: &'static LocalKey<RefCell<Pipeline>>,
-        frames: &[SpheroidFrame],
-        sys: &System,
-        state: &State,
+        pass: &(impl SegmentPass + Sync),
+        n: usize,
         list: &mut NeighborList,
         out: &mut ForceOutput,
     ) -> ForceTotals {
-        let n = state.len();
         out.resize(n);
         self.results.resize(list.pairs().len(), None);
         let Segments {
@@ -163,31 +166,23 @@ impl Segments {
                 t.fill(Vec3::zeros());
                 c.fill(0);
                 let mut tot = ForceTotals::default();
-                pipeline.with_borrow_mut(|pl| {
-                    pl.run::<crate::simd_backend::SimdLane>(
-                        frames,
-                        sys,
-                        state,
-                        entries,
-                        |idx, ei, ej, p| {
-                            tot.add(p, ei, ej, Totals::Guard);
-                            let (i, j) = (ei as usize, ej as usize);
-                            let (bi, bj) = (boundary[i], boundary[j]);
-                            if bi || bj {
-                                res[idx] = Some(Gather::from(p));
-                            }
-                            // The serial scatter's operations; a `j` beyond this segment is a
-                            // boundary particle.
-                            if !bi {
-                                (f[i - a], t[i - a], c[i - a]) =
-                                    (f[i - a] + p.f_i, t[i - a] + p.tau_i, c[i - a] + 1);
-                            }
-                            if !bj {
-                                (f[j - a], t[j - a], c[j - a]) =
-                                    (f[j - a] - p.f_i, t[j - a] + p.tau_j, c[j - a] + 1);
-                            }
-                        },
-                    )
+                pass.run(entries, |idx, ei, ej, p| {
+                    tot.add(p, ei, ej, Totals::Guard);
+                    let (i, j) = (ei as usize, ej as usize);
+                    let (bi, bj) = (boundary[i], boundary[j]);
+                    if bi || bj {
+                        res[idx] = Some(Gather::from(p));
+                    }
+                    // The serial scatter's operations; a `j` beyond this segment is a
+                    // boundary particle.
+                    if !bi {
+                        (f[i - a], t[i - a], c[i - a]) =
+                            (f[i - a] + p.f_i, t[i - a] + p.tau_i, c[i - a] + 1);
+                    }
+                    if !bj {
+                        (f[j - a], t[j - a], c[j - a]) =
+                            (f[j - a] - p.f_i, t[j - a] + p.tau_j, c[j - a] + 1);
+                    }
                 });
                 tot
             })
@@ -222,5 +217,44 @@ impl Segments {
         let mut total = ForceTotals::default();
         totals.iter().for_each(|x| total.merge(x));
         total
+    }
+}
+
+/// The pair pass of one segment: every entry's contact, calling `emit(index, i, j, force)` for
+/// each pair that overlaps, in list order, and updating the entries as `pair_force` does.
+pub(crate) trait SegmentPass {
+    /// Runs the pass over `pairs`.
+    fn run(&self, pairs: &mut [PairEntry], emit: impl FnMut(usize, u32, u32, &PairForce));
+}
+
+/// The spheroid pipeline on [`SimdLane`] vectors, with each pool thread's scratch.
+pub(crate) struct SimdPass<'a> {
+    pub(crate) pipeline: &'static LocalKey<RefCell<Pipeline>>,
+    pub(crate) frames: &'a [SpheroidFrame],
+    pub(crate) sys: &'a System,
+    pub(crate) state: &'a State,
+}
+
+impl SegmentPass for SimdPass<'_> {
+    fn run(&self, pairs: &mut [PairEntry], emit: impl FnMut(usize, u32, u32, &PairForce)) {
+        let SimdPass { pipeline, frames, sys, state } = *self;
+        pipeline.with_borrow_mut(|pl| pl.run::<SimdLane>(frames, sys, state, pairs, emit));
+    }
+}
+
+/// The scalar pair force of any [`Frames`], pair by pair.
+pub(crate) struct ScalarPass<'a, F> {
+    pub(crate) frames: &'a F,
+    pub(crate) sys: &'a System,
+    pub(crate) state: &'a State,
+}
+
+impl<F: Frames> SegmentPass for ScalarPass<'_, F> {
+    fn run(&self, pairs: &mut [PairEntry], mut emit: impl FnMut(usize, u32, u32, &PairForce)) {
+        for (k, e) in pairs.iter_mut().enumerate() {
+            if let Some(p) = pair_force(self.frames, self.sys, self.state, e) {
+                emit(k, e.i, e.j, &p);
+            }
+        }
     }
 }

@@ -7,7 +7,7 @@
 //! triaxial species fall back to the scalar general path.
 
 use crate::rayon_backend::{Gather, Incidence, merge_blocks, ordered_gather, par_prepare};
-use crate::segments::Segments;
+use crate::segments::{SEGMENTS_PER_THREAD, Segments, SimdPass};
 use rayon::prelude::*;
 use spherojam_core::LeesEdwards;
 use spherojam_core::SpeciesTable;
@@ -122,11 +122,6 @@ impl<L: Lane + Send> ForceBackend for SimdBackend<L> {
     }
 }
 
-/// Segments of the segmented scatter per pool thread ([`crate::segments`]): more balance the
-/// load better but make more boundary particles; one was the fastest at N = 16384 on 2 threads
-/// (README).
-const SEGMENTS_PER_THREAD: usize = 1;
-
 thread_local! {
     /// The pipeline scratch of each pool thread (allocated once per thread, not per job).
     static PIPELINE: core::cell::RefCell<Pipeline> = core::cell::RefCell::new(Pipeline::default());
@@ -200,7 +195,8 @@ impl ForceBackend for RayonSimdBackend {
                 let RayonSimdBackend { rayon, spheroids, segments, .. } = self;
                 return rayon.pool().install(|| {
                     par_prepare(spheroids, &sys.species, state);
-                    segments.scatter(&PIPELINE, &spheroids.0, sys, state, list, out)
+                    let pass = SimdPass { pipeline: &PIPELINE, frames: &spheroids.0, sys, state };
+                    segments.scatter(&pass, state.len(), list, out)
                 });
             }
         }

@@ -2,7 +2,7 @@
 //! * `rayon` and `rayon-simd` are bit-identical to `serial` for every thread count from 1 to
 //!   16: every force, torque, contact count, total and the list's per-pair state after a force
 //!   evaluation summing every total and one summing only the overlap guard (the parallel pair
-//!   pass and its scatter; `rayon-simd`'s segmented scatter for the latter), and the hash of the whole state after 200 steps (N = 1024) and after 40
+//!   pass and its scatter; the segmented scatter for the latter), and the hash of the whole state after 200 steps (N = 1024) and after 40
 //!   steps of a system large enough for the parallel integrator loops (N = 1024, also
 //!   `rayon-simd`, inertial and overdamped), with the same list builds.
 //! * `rayon` builds the same neighbour list as the serial build.
