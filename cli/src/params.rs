@@ -280,7 +280,7 @@ pub fn help(p: &Param) -> String {
 const WITH_RESUME: [&str; 2] = ["strain", "transient"];
 
 /// `cmd` with the help of every run-parameter flag of its `shear` and `relax` subcommands
-/// taken from [`PARAMS`], and `--resume` conflicting with all of them but [`WITH_RESUME`].
+/// taken from [`PARAMS`], and `--resume` conflicting with all of them but `WITH_RESUME`.
 pub fn document(cmd: clap::Command) -> clap::Command {
     let runs = |sub: clap::Command| {
         let mut sub = sub;

@@ -41,7 +41,7 @@ pub struct PlotArgs {
     /// Logarithmic y axis (values <= 0 are left out).
     #[arg(long = "log-y")]
     pub log_y: bool,
-    /// Output file, .png or .svg (default: RUN_DIR/plot-<columns>.png).
+    /// Output file, .png or .svg (default: RUN_DIR/plot-COLUMNS.png).
     #[arg(short, long)]
     pub output: Option<PathBuf>,
 }

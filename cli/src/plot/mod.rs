@@ -1,7 +1,7 @@
 //! Plots: a small layer over `plotters` that draws line and point series (with optional
 //! vertical error bars, linear or logarithmic axes and a legend) to PNG or SVG: the figure
-//! types and files here, the ticks of linear and logarithmic axes in [`ticks`], the layout,
-//! legend and drawing in [`draw`]. The commands that plot are in `crate::cmd`.
+//! types and files here, the ticks of linear and logarithmic axes in `ticks`, the layout,
+//! legend and drawing in `draw`. The commands that plot are in `crate::cmd`.
 //!
 //! Text is rendered with DejaVu Sans embedded in the binary (`assets/DejaVuSans.ttf`), so no
 //! system fonts, fontconfig or freetype are needed. PNG files are encoded with the `png` crate

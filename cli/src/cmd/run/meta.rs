@@ -40,7 +40,7 @@ fn utc_now() -> String {
 }
 
 /// The protocol of a run.toml that spherojam wrote: its `protocol` key, or for files written
-/// before the key existed the first line (`# spherojam shear run: ...`, see [`run_toml`]);
+/// before the key existed the first line (`# spherojam shear run: ...`, written by `run_toml`);
 /// `None` for any other file.
 pub fn run_protocol(text: &str, cfg: &RunConfig) -> Option<Protocol> {
     let named =

@@ -12,7 +12,7 @@ use super::Sweep;
 #[derive(Clone, Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Slurm {
-    /// CPUs per task (`--cpus-per-task`, and the `--threads` of its run) [1].
+    /// CPUs per task (`--cpus-per-task`, and the `--threads` of its run); default 1.
     pub cpus_per_task: Option<u32>,
     /// Wall-clock limit (`--time`, e.g. "02:00:00").
     pub time: Option<String>,
