@@ -2,9 +2,10 @@
 //! into a buffer and each block's partial totals; then a parallel per-particle gather that
 //! adds each particle's contributions in increasing pair index, and the block totals in block
 //! order (on the steps that sum only the overlap guard, the segmented scatter of
-//! `segments.rs` instead). Every floating-point sum is taken in the same order as the serial backend, so
-//! the results are bit-identical to it for every thread count. Neighbour-list builds split the
-//! per-particle searches over threads and concatenate them in particle order (the same list).
+//! `segments.rs` instead). Every floating-point sum is taken in the same order as the serial
+//! backend, so the results are bit-identical to it for every thread count. Neighbour-list
+//! builds split the per-particle searches over threads and concatenate them in particle order
+//! (the same list).
 //! Below [`PARALLEL_MIN_PAIRS`] pairs everything runs inline on the calling thread.
 
 use crate::segments::{SEGMENTS_PER_THREAD, ScalarPass, Segments};

@@ -1,6 +1,6 @@
-//! The segmented scatter of `rayon` and `rayon-simd`, for the force evaluations that sum only the overlap
-//! guard ([`Totals::Guard`], every step that is not sampled): the list, sorted by its first
-//! particle `i`, is cut into segments at particle boundaries, one task each. A particle that
+//! The segmented scatter of `rayon` and `rayon-simd`, for the force evaluations that sum only
+//! the overlap guard ([`Totals::Guard`], every step that is not sampled): the list, sorted by
+//! its first particle `i`, is cut into segments at particle boundaries, one task each. A particle that
 //! only pairs within its own segment (most of them) gets its contributions added as the
 //! pipeline emits them, in list order, which is the serial scatter's order; a *boundary*
 //! particle (one that is the `j` of a pair in an earlier segment) gets its contributions
@@ -22,9 +22,8 @@ use spherojam_core::{NeighborList, PairEntry};
 use std::cell::RefCell;
 use std::thread::LocalKey;
 
-/// Segments per pool thread: more balance the
-/// load better but make more boundary particles; one was the fastest at N = 16384 on 2 threads
-/// (README).
+/// Segments per pool thread: more balance the load better but make more boundary particles
+/// (the README's benchmarks compare one, two and eight).
 pub(crate) const SEGMENTS_PER_THREAD: usize = 1;
 
 /// The cut of a list into segments and the incidence of its boundary particles.
