@@ -26,7 +26,15 @@
 //!   always uses unwrapped predictor velocities, so a crossing particle keeps second-order
 //!   accuracy.
 
+use crate::contact::lane::{Lane, MAX_LANES, Mat3L, Vec3L};
 use crate::force::Dissipation;
+
+/// The lane type of the integrator's rotational loops (each lane gets the bits of `f64`).
+#[cfg(feature = "simd")]
+pub type IntegratorLane = wide::f64x4;
+/// The lane type of the integrator's rotational loops (each lane gets the bits of `f64`).
+#[cfg(not(feature = "simd"))]
+pub type IntegratorLane = Real;
 use crate::math::{Mat3, Real, Vec3};
 use crate::orientation::Quat;
 use crate::species::Species;
@@ -128,17 +136,63 @@ impl Rigid {
             rate: Vec3::new(1.0 / i.x, 1.0 / i.y, 1.0 / i.z),
         }
     }
+}
 
-    /// Body-frame angular momentum `I_body R^T omega` at orientation `rot`.
-    #[inline]
-    pub fn body_momentum(&self, rot: &Mat3, omega: &Vec3) -> Vec3 {
-        self.inertia.component_mul(&rot.tr_mul(omega))
+/// A quaternion per lane (lane `i` is particle `i` of a group), for [`free_rotation`].
+#[derive(Clone, Copy, Debug)]
+pub struct QuatL<L> {
+    /// Scalar parts.
+    pub w: L,
+    /// Vector parts, x.
+    pub x: L,
+    /// Vector parts, y.
+    pub y: L,
+    /// Vector parts, z.
+    pub z: L,
+}
+
+impl<L: Lane> QuatL<L> {
+    /// Lane `i` is `f(i)`.
+    #[inline(always)]
+    pub fn from_fn(mut f: impl FnMut(usize) -> Quat) -> Self {
+        let mut q = [Quat::IDENTITY; MAX_LANES];
+        q.iter_mut().take(L::LANES).enumerate().for_each(|(i, q)| *q = f(i));
+        QuatL {
+            w: L::from_fn(|i| q[i].w),
+            x: L::from_fn(|i| q[i].x),
+            y: L::from_fn(|i| q[i].y),
+            z: L::from_fn(|i| q[i].z),
+        }
     }
-
-    /// World-frame angular velocity `R I_body^-1 L_body` at orientation `rot`.
-    #[inline]
-    pub fn angular_velocity(&self, rot: &Mat3, l_body: &Vec3) -> Vec3 {
-        rot * l_body.component_mul(&self.rate)
+    /// Lane `i`.
+    #[inline(always)]
+    pub fn extract(&self, i: usize) -> Quat {
+        Quat {
+            w: self.w.extract(i),
+            x: self.x.extract(i),
+            y: self.y.extract(i),
+            z: self.z.extract(i),
+        }
+    }
+    /// [`Quat::to_matrix`] in every lane (the same operations).
+    #[inline(always)]
+    pub fn to_matrix(self) -> Mat3L<L> {
+        let QuatL { w, x, y, z } = self;
+        let (one, two) = (L::splat(1.0), L::splat(2.0));
+        Mat3L {
+            rows: [
+                [one - two * (y * y + z * z), two * (x * y - w * z), two * (x * z + w * y)],
+                [two * (x * y + w * z), one - two * (x * x + z * z), two * (y * z - w * x)],
+                [two * (x * z - w * y), two * (y * z + w * x), one - two * (x * x + y * y)],
+            ],
+        }
+    }
+    /// [`Quat::normalized`] in every lane.
+    #[inline(always)]
+    pub fn normalized(self) -> Self {
+        let n = L::splat(1.0)
+            / (self.w * self.w + self.x * self.x + self.y * self.y + self.z * self.z).sqrt();
+        QuatL { w: self.w * n, x: self.x * n, y: self.y * n, z: self.z * n }
     }
 }
 
@@ -150,18 +204,25 @@ impl Rigid {
 /// to round-off; its angle is taken by the Cayley map, `tan(theta/2) = h l_k / (2 I_k)`,
 /// which is `theta = h l_k / I_k` to third order and keeps the quaternion and `l` rotating
 /// by exactly the same angle. Second order, time-reversible, symplectic. `rate` is `1/I_k`
-/// ([`Rigid::rate`]).
-#[inline]
-pub fn free_rotation(q: Quat, l: Vec3, rate: &Vec3, h: Real) -> (Quat, Vec3) {
-    let mut l = l;
+/// ([`Rigid::rate`]). Lane by lane: each lane gets the bits of `L = f64`.
+#[inline(always)]
+pub fn free_rotation<L: Lane>(
+    q: QuatL<L>,
+    l: Vec3L<L>,
+    rate: &Vec3L<L>,
+    h: Real,
+) -> (QuatL<L>, Vec3L<L>) {
+    let (one, two) = (L::splat(1.0), L::splat(2.0));
+    let mut l = [l.x, l.y, l.z];
+    let rate = [rate.x, rate.y, rate.z];
     let mut q = [q.w, q.x, q.y, q.z];
     for (k, f) in [(0, 0.5), (1, 0.5), (2, 1.0), (1, 0.5), (0, 0.5)] {
         // Body rotation by theta about e_k: q <- q [cos(theta/2), sin(theta/2) e_k], and the
         // body components of the fixed world vector L rotate by -theta.
-        let t = (0.5 * f * h) * l[k] * rate[k];
+        let t = L::splat(0.5 * f * h) * l[k] * rate[k];
         let (a, b) = ((k + 1) % 3, (k + 2) % 3);
-        let d = 1.0 / (1.0 + t * t);
-        let (c, s) = ((1.0 - t * t) * d, 2.0 * t * d);
+        let d = one / (one + t * t);
+        let (c, s) = ((one - t * t) * d, two * t * d);
         let (la, lb) = (l[a], l[b]);
         l[a] = c * la + s * lb;
         l[b] = c * lb - s * la;
@@ -176,7 +237,59 @@ pub fn free_rotation(q: Quat, l: Vec3, rate: &Vec3, h: Real) -> (Quat, Vec3) {
         q = core::array::from_fn(|m| q[m] + t * qe[m]);
     }
     let [w, x, y, z] = q;
-    (Quat { w, x, y, z }.normalized(), l)
+    (QuatL { w, x, y, z }.normalized(), Vec3L::new(l[0], l[1], l[2]))
+}
+
+/// The rotational constants of [`Rigid`] for a lane of particles.
+#[derive(Clone, Copy, Debug)]
+pub struct RigidL<L> {
+    /// Principal moments `I_k`.
+    pub inertia: Vec3L<L>,
+    /// `1 / I_k`.
+    pub rate: Vec3L<L>,
+}
+
+impl<L: Lane> RigidL<L> {
+    /// Lane `i` is `f(i)`.
+    #[inline(always)]
+    pub fn from_fn(f: impl Fn(usize) -> Rigid) -> Self {
+        RigidL { inertia: Vec3L::from_fn(|i| f(i).inertia), rate: Vec3L::from_fn(|i| f(i).rate) }
+    }
+
+    /// World-frame angular velocity `R I_body^-1 (l + h R^T tau)` after a half kick of the
+    /// body-frame angular momentum `l` by the world-frame torque `tau`, at orientation `q`.
+    #[inline(always)]
+    pub fn kicked_angular_velocity(
+        &self,
+        rot: &Mat3L<L>,
+        l: &Vec3L<L>,
+        torque: &Vec3L<L>,
+        h: Real,
+    ) -> Vec3L<L> {
+        let l = *l + rot.tr_mul_vec(torque).scale(L::splat(h));
+        rot.mul_vec(&l.component_mul(&self.rate))
+    }
+
+    /// The rotational part of the first half of a velocity-Verlet step: the half kick
+    /// `L_body = I R^T omega + h R^T tau`, the free rotation for `dt`, and the angular velocity
+    /// predicted with the old torque. Returns the new orientation, the body-frame momentum and
+    /// the predicted angular velocity.
+    #[inline(always)]
+    pub fn kick_rotate(
+        &self,
+        q: QuatL<L>,
+        omega: &Vec3L<L>,
+        torque: &Vec3L<L>,
+        h: Real,
+        dt: Real,
+    ) -> (QuatL<L>, Vec3L<L>, Vec3L<L>) {
+        let rot = q.to_matrix();
+        let l = self.inertia.component_mul(&rot.tr_mul_vec(omega))
+            + rot.tr_mul_vec(torque).scale(L::splat(h));
+        let (q, l) = free_rotation(q, l, &self.rate, dt);
+        let pomega = self.kicked_angular_velocity(&q.to_matrix(), &l, torque, h);
+        (q, l, pomega)
+    }
 }
 
 /// Overdamped velocities of a particle at height `y` under elastic force and torque.
@@ -217,7 +330,67 @@ pub fn trapezoid_quat(q: Quat, omega: &Vec3, q_pred: Quat, omega_pred: &Vec3, h:
 mod tests {
     use super::*;
     use crate::force::Model;
+    use crate::rng::{Xoshiro256pp, uniform_in, unit_quaternion, unit_vector};
     use crate::setup::Mixture;
+    use alloc::vec::Vec;
+
+    /// One particle's [`free_rotation`].
+    fn free_rotation_one(q: Quat, l: Vec3, rate: &Vec3, h: Real) -> (Quat, Vec3) {
+        let q = QuatL::<Real> { w: q.w, x: q.x, y: q.y, z: q.z };
+        let (q, l) = free_rotation(q, Vec3L::from_vec3(&l), &Vec3L::from_vec3(rate), h);
+        (q.extract(0), l.to_vec3())
+    }
+
+    /// The lane forms of the rotational half kicks give, in every lane of `f64` and (feature
+    /// `simd`) `f64x4`, the bits of the `nalgebra` expressions they replace:
+    /// `L = I R^T omega + h R^T tau`, and `omega = R ((L + h R^T tau) / I)` at the new
+    /// orientation, on random orientations, momenta, torques and triaxial bodies.
+    #[test]
+    fn lane_half_kicks_are_bit_identical_to_the_matrix_expressions() {
+        let mut rng = Xoshiro256pp::new(11);
+        let (h, dt) = (0.025, 0.05);
+        let reference = |c: &Rigid, q: Quat, omega: &Vec3, torque: &Vec3| {
+            let rot = q.to_matrix();
+            let l = c.inertia.component_mul(&rot.tr_mul(omega)) + rot.tr_mul(torque) * h;
+            let (q, l) = free_rotation_one(q, l, &c.rate, dt);
+            let rot = q.to_matrix();
+            (q, l, rot * (l + rot.tr_mul(torque) * h).component_mul(&c.rate))
+        };
+        fn check<L: Lane>(
+            cases: &[(Rigid, Quat, Vec3, Vec3)],
+            expected: &[(Quat, Vec3, Vec3)],
+            h: Real,
+            dt: Real,
+        ) {
+            for (group, want) in cases.chunks_exact(L::LANES).zip(expected.chunks_exact(L::LANES)) {
+                let c = RigidL::<L>::from_fn(|m| group[m].0);
+                let omega = Vec3L::from_fn(|m| group[m].2);
+                let torque = Vec3L::from_fn(|m| group[m].3);
+                let (q, l, w) =
+                    c.kick_rotate(QuatL::from_fn(|m| group[m].1), &omega, &torque, h, dt);
+                for (m, want) in want.iter().enumerate() {
+                    let bits = |v: &Vec3| v.map(Real::to_bits);
+                    let qb = |q: Quat| [q.w, q.x, q.y, q.z].map(Real::to_bits);
+                    assert_eq!(qb(q.extract(m)), qb(want.0), "{} orientation", L::NAME);
+                    assert_eq!(bits(&l.extract(m)), bits(&want.1), "{} momentum", L::NAME);
+                    assert_eq!(bits(&w.extract(m)), bits(&want.2), "{} velocity", L::NAME);
+                }
+            }
+        }
+        let cases: Vec<_> = (0..256)
+            .map(|_| {
+                let inertia = Vec3::from_fn(|_, _| uniform_in(&mut rng, 0.05, 2.0));
+                let c = Rigid { h_over_m: 0.0, inertia, rate: inertia.map(|x| 1.0 / x) };
+                let q = unit_quaternion(&mut rng);
+                let omega = unit_vector(&mut rng) * uniform_in(&mut rng, 0.0, 0.3);
+                (c, q, omega, unit_vector(&mut rng) * uniform_in(&mut rng, 0.0, 0.1))
+            })
+            .collect();
+        let expected: Vec<_> = cases.iter().map(|(c, q, w, t)| reference(c, *q, w, t)).collect();
+        check::<Real>(&cases, &expected, h, dt);
+        #[cfg(feature = "simd")]
+        check::<wide::f64x4>(&cases, &expected, h, dt);
+    }
 
     /// `free_rotation` of a triaxial body: world-frame angular momentum conserved to
     /// round-off, |q| = 1, kinetic energy `sum l_k^2 / 2 I_k` conserved to `O(h^2)`, and the
@@ -235,7 +408,7 @@ mod tests {
             let (mut q, mut l) = (q0, l0);
             let (mut dl, mut de): (Real, Real) = (0.0, 0.0);
             for _ in 0..steps {
-                (q, l) = free_rotation(q, l, &inertia.map(|x| 1.0 / x), h);
+                (q, l) = free_rotation_one(q, l, &inertia.map(|x| 1.0 / x), h);
                 dl = dl.max((q.to_matrix() * l - lw0).norm());
                 de = de.max((energy(&l) / e0 - 1.0).abs());
                 assert!((q.norm_squared() - 1.0).abs() < 1e-14);

@@ -3,10 +3,12 @@
 //! It knows nothing about files; an observer receives a [`Sample`] every `k` steps.
 
 use crate::Quat;
+use crate::contact::lane::{Lane, Vec3L};
 use crate::executor::Task;
 use crate::force::{ForceBackend, ForceOutput, ForceTotals, System, Totals, add_reservoir_drag};
 use crate::integrate::{
-    Dynamics, Rigid, advance_quat, free_rotation, overdamped_velocities, trapezoid_quat,
+    Dynamics, IntegratorLane, QuatL, Rigid, RigidL, advance_quat, overdamped_velocities,
+    trapezoid_quat,
 };
 use crate::lees_edwards::BoxError;
 use crate::math::{Real, Vec3};
@@ -121,6 +123,85 @@ fn evaluate(
         add_reservoir_drag(sys, state, out);
     }
     totals
+}
+
+/// The rotational half kicks of the chunk of particles `first..` in lanes of `L` (see
+/// [`RigidL`]), from chunk index `from`; each returns the index where a call with narrower
+/// lanes goes on (the particles left over).
+struct Kick<'a> {
+    rigid: &'a [Rigid],
+    species: &'a [u16],
+    torque: &'a [Vec3],
+    first: usize,
+    h: Real,
+}
+
+impl Kick<'_> {
+    /// The constants and the torques of the particles `i..i + L::LANES`.
+    #[inline(always)]
+    fn inputs<L: Lane>(&self, i: usize) -> (RigidL<L>, Vec3L<L>) {
+        let c = RigidL::from_fn(|m| self.rigid[self.species[i + m] as usize]);
+        (c, Vec3L::from_fn(|m| self.torque[i + m]))
+    }
+
+    /// The first half step's rotation ([`RigidL::kick_rotate`]): `omega` of the whole state,
+    /// the rest the chunk's.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn rotate<L: Lane>(
+        &self,
+        from: usize,
+        dt: Real,
+        omega: &[Vec3],
+        quat: &mut [Quat],
+        spin: &mut [Vec3],
+        pquat: &mut [Quat],
+        pomega: &mut [Vec3],
+    ) -> usize {
+        let mut k = from;
+        while k + L::LANES <= quat.len() {
+            let i = self.first + k;
+            let (c, torque) = self.inputs::<L>(i);
+            let (q, l, w) = c.kick_rotate(
+                QuatL::from_fn(|m| quat[k + m]),
+                &Vec3L::from_fn(|m| omega[i + m]),
+                &torque,
+                self.h,
+                dt,
+            );
+            for m in 0..L::LANES {
+                (quat[k + m], pquat[k + m]) = (q.extract(m), q.extract(m));
+                (spin[k + m], pomega[k + m]) = (l.extract(m), w.extract(m));
+            }
+            k += L::LANES;
+        }
+        k
+    }
+
+    /// The second half kick's angular velocities ([`RigidL::kicked_angular_velocity`]):
+    /// `quat` and `spin` of the whole state, `omega` the chunk's.
+    #[inline(always)]
+    fn spin<L: Lane>(
+        &self,
+        from: usize,
+        quat: &[Quat],
+        spin: &[Vec3],
+        omega: &mut [Vec3],
+    ) -> usize {
+        let mut k = from;
+        while k + L::LANES <= omega.len() {
+            let i = self.first + k;
+            let (c, torque) = self.inputs::<L>(i);
+            let rot = QuatL::from_fn(|m| quat[i + m]).to_matrix();
+            let w =
+                c.kicked_angular_velocity(&rot, &Vec3L::from_fn(|m| spin[i + m]), &torque, self.h);
+            for m in 0..L::LANES {
+                omega[k + m] = w.extract(m);
+            }
+            k += L::LANES;
+        }
+        k
+    }
 }
 
 /// Whether a particle's position and velocities are all finite.
@@ -480,21 +561,19 @@ impl Simulation {
                 let first = start;
                 start += pos.len();
                 tasks.push(Box::new(move || {
+                    // Translation one particle at a time (the boundary's wrap branches).
                     for k in 0..pos.len() {
                         let i = first + k;
-                        let c = &rigid[species[i] as usize];
-                        let dv = f.force[i] * c.h_over_m;
+                        let dv = f.force[i] * rigid[species[i] as usize].h_over_m;
                         let mut v = vel[k] + dv;
-                        let rot = quat[k].to_matrix();
-                        let l = c.body_momentum(&rot, &omega[i]) + rot.tr_mul(&f.torque[i]) * h;
                         pos[k] += v * dt;
                         let _ = sys.boxx.wrap(&mut pos[k], &mut v);
-                        let (q, l) = free_rotation(quat[k], l, &c.rate, dt);
-                        (vel[k], quat[k], spin[k]) = (v, q, l);
-                        let rot = q.to_matrix();
-                        (ppos[k], pquat[k], pvel[k]) = (pos[k], q, v + dv);
-                        pomega[k] = c.angular_velocity(&rot, &(l + rot.tr_mul(&f.torque[i]) * h));
+                        (vel[k], ppos[k], pvel[k]) = (v, pos[k], v + dv);
                     }
+                    // Rotation in lanes of particles, the rest one at a time.
+                    let kick = Kick { rigid, species, torque: &f.torque, first, h };
+                    let k = kick.rotate::<IntegratorLane>(0, dt, omega, quat, spin, pquat, pomega);
+                    kick.rotate::<Real>(k, dt, omega, quat, spin, pquat, pomega);
                 }));
             }
             self.backend.executor().run_tasks(&mut tasks);
@@ -525,13 +604,15 @@ impl Simulation {
                 .enumerate()
             {
                 tasks.push(Box::new(move || {
+                    let first = c * chunk;
                     for k in 0..vel.len() {
-                        let i = c * chunk + k;
-                        let c = &rigid[species[i] as usize];
-                        vel[k] += f.force[i] * c.h_over_m;
-                        let rot = quat[i].to_matrix();
-                        let l = spin[i] + rot.tr_mul(&f.torque[i]) * h;
-                        omega[k] = c.angular_velocity(&rot, &l);
+                        vel[k] += f.force[first + k] * rigid[species[first + k] as usize].h_over_m;
+                    }
+                    let kick = Kick { rigid, species, torque: &f.torque, first, h };
+                    let k = kick.spin::<IntegratorLane>(0, quat, spin, omega);
+                    kick.spin::<Real>(k, quat, spin, omega);
+                    for k in 0..vel.len() {
+                        let i = first + k;
                         if bad.is_none() && !finite(&pos[i], &vel[k], &omega[k]) {
                             *bad = Some(i);
                         }

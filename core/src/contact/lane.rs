@@ -359,6 +359,11 @@ impl<L: Lane> Vec3L<L> {
             z: self.x * b.y - self.y * b.x,
         }
     }
+    /// Component-wise product (`nalgebra`'s `component_mul`).
+    #[inline(always)]
+    pub fn component_mul(&self, o: &Self) -> Self {
+        Vec3L { x: self.x * o.x, y: self.y * o.y, z: self.z * o.z }
+    }
     /// `if_true` where `mask` is set, `if_false` elsewhere.
     #[inline(always)]
     pub fn select(mask: L::Mask, if_true: &Self, if_false: &Self) -> Self {
@@ -431,6 +436,19 @@ impl<L: Lane> Mat3L<L> {
     #[inline(always)]
     pub fn zeros() -> Self {
         Mat3L { rows: [[L::splat(0.0); 3]; 3] }
+    }
+    /// `M v`, each row `(m_r0 v_x + m_r1 v_y) + m_r2 v_z` (the order of `nalgebra`'s `M * v`).
+    #[inline(always)]
+    pub fn mul_vec(&self, v: &Vec3L<L>) -> Vec3L<L> {
+        let r = |k: usize| self.rows[k][0] * v.x + self.rows[k][1] * v.y + self.rows[k][2] * v.z;
+        Vec3L { x: r(0), y: r(1), z: r(2) }
+    }
+    /// `M^T v`, each column dotted with `v` (the order of `nalgebra`'s `M.tr_mul(v)`).
+    #[inline(always)]
+    pub fn tr_mul_vec(&self, v: &Vec3L<L>) -> Vec3L<L> {
+        let m = &self.rows;
+        let c = |k: usize| m[0][k] * v.x + m[1][k] * v.y + m[2][k] * v.z;
+        Vec3L { x: c(0), y: c(1), z: c(2) }
     }
     /// Lane `i`.
     #[inline(always)]
