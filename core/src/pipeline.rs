@@ -223,15 +223,20 @@ impl Pipeline {
                 L::from_fn(|k| bound(at(k).i)),
                 L::from_fn(|k| bound(at(k).j)),
             );
+            // Branch-free compaction: every entry is written to the next free slot, which
+            // only a survivor keeps; every `mu` is set to "apart" (the solve overwrites the
+            // candidates').
+            let mut lanes = [[0.0; MAX_LANES]; 4];
+            for (out, v) in lanes.iter_mut().zip([r.x, r.y, r.z, image]) {
+                v.write(out);
+            }
             for k in 0..m {
-                if apart.test(k) {
-                    pairs[base + k].mu = Real::INFINITY;
-                    continue;
-                }
+                pairs[base + k].mu = Real::INFINITY;
                 let p = c.n;
-                (c.idx[p], c.image[p]) = (base + k, image.extract(k) as i32);
-                c.put3(R, p, &r.extract(k));
-                c.n += 1;
+                (c.idx[p], c.image[p]) = (base + k, lanes[3][k] as i32);
+                (c.col[R][p], c.col[R + 1][p], c.col[R + 2][p]) =
+                    (lanes[0][k], lanes[1][k], lanes[2][k]);
+                c.n += usize::from(!apart.test(k));
                 if c.n == BLOCK {
                     c.solve::<L>(frames, sys, state, pairs, &mut emit);
                 }
