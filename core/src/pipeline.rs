@@ -7,8 +7,9 @@
 //! 1. **prefilter** in lanes: the minimum-image separation and the bounding-sphere test
 //!    ([`kernel::bounding_spheres_apart`]); pairs whose bounding spheres are apart are settled
 //!    (`mu = inf`, `lambda` kept), the others are appended to a block of candidates;
-//! 2. per full block, **gather** the candidates' bodies, warm starts and (contact dissipation)
-//!    velocities into columns, so that their cache misses overlap;
+//! 2. per full block, **gather** the candidates' bodies and warm starts into columns, so that
+//!    their cache misses overlap (and, for contact dissipation, after stage 3 the velocities of
+//!    the contacts only);
 //! 3. **solve** `lambda`, `G^-1 r` and `mu` on full vectors of candidates
 //!    ([`kernel::solve_spheroids`], one evaluation for a certified warm start), then update
 //!    each entry's `lambda` and `mu` and **pack** the contacts (`mu < 1`, or NaN, as
@@ -35,7 +36,8 @@ const BLOCK: usize = 64;
 const SLOTS: usize = BLOCK + MAX_LANES;
 
 // Candidate columns: separation, body A (axis, a^2, b^2), body B, warm start, the motion for
-// contact dissipation (v_i, omega_i, image v_j, omega_j), then the solve: G^-1 r, lambda, mu,
+// contact dissipation (v_i, omega_i, image v_j, omega_j; gathered for the packed contacts), then
+// the solve: G^-1 r, lambda, mu,
 // rejected (1 or 0).
 const R: usize = 0;
 const UA: usize = 3;
@@ -49,7 +51,6 @@ const VI: usize = 14;
 const WI: usize = 17;
 const VJ: usize = 20;
 const WJ: usize = 23;
-const INPUTS: usize = 26;
 const Y: usize = 26;
 const LAMBDA: usize = 29;
 const MU: usize = 30;
@@ -279,15 +280,8 @@ impl Columns {
             (self.col[A2A][p], self.col[B2A][p]) = (fi.a2, fi.b2);
             (self.col[A2B][p], self.col[B2B][p]) = (fj.a2, fj.b2);
             self.col[GUESS][p] = e.lambda;
-            if cd {
-                let (v, w) = (&state.vel, &state.omega);
-                self.put3(VI, p, &v[i]);
-                self.put3(WI, p, &w[i]);
-                self.put3(VJ, p, &sys.boxx.image_velocity(&v[j], self.image[p]));
-                self.put3(WJ, p, &w[j]);
-            }
         }
-        for col in self.col[..INPUTS].iter_mut() {
+        for col in self.col[..VI].iter_mut() {
             let last = col[n - 1];
             col[n..n + L::LANES].fill(last);
         }
@@ -341,14 +335,9 @@ impl Columns {
                 continue;
             }
             if nc != p {
-                self.idx[nc] = self.idx[p];
+                (self.idx[nc], self.image[nc]) = (self.idx[p], self.image[p]);
                 for q in PACKED {
                     self.col[q][nc] = self.col[q][p];
-                }
-                if cd {
-                    for q in VI..WJ + 3 {
-                        self.col[q][nc] = self.col[q][p];
-                    }
                 }
             }
             nc += 1;
@@ -362,6 +351,19 @@ impl Columns {
         if nc == 0 {
             self.n = 0;
             return;
+        }
+        if cd {
+            // The motion of the contacts only (stage 2's time).
+            let (v, w) = (&state.vel, &state.omega);
+            for c in 0..nc {
+                let e = &pairs[self.idx[c]];
+                let (i, j) = (e.i as usize, e.j as usize);
+                self.put3(VI, c, &v[i]);
+                self.put3(WI, c, &w[i]);
+                self.put3(VJ, c, &sys.boxx.image_velocity(&v[j], self.image[c]));
+                self.put3(WJ, c, &w[j]);
+            }
+            self.lap(1, &mut t);
         }
         for col in self.col.iter_mut() {
             let last = col[nc - 1];
