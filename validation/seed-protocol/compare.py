@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """The seed-protocol experiments against the seed's numbers (validation/seed-figures.md).
 
-usage: compare.py DIR  (DIR holds collapse-1.0.json and collapse-1.3.json from `spherojam collapse`,
+usage: compare.py DIR  (DIR holds collapse-NAME.json from `spherojam collapse`, or collapse-NAME.failed,
 mapping-1.3.json from `spherojam mapping` and orientation-1.3.csv from `spherojam collect`); prints
 Markdown tables.
 
@@ -57,6 +57,8 @@ def line(name, exp, eerr, got, gerr):
 
 # The seed's collapse results (seed-figures.md section 1): alpha -> (phi_J, error, beta, error).
 COLLAPSE = {"1.0": (0.6370, 0.0017, 2.40, 0.30), "1.3": (0.7139, 0.0017, 3.89, 0.20)}
+# The collapse fits, by file name: collapse-NAME.json (a fit) or collapse-NAME.failed (its error).
+COLLAPSE_RUNS = ["1.0", "1.3", "1.3-dense"]
 
 
 def collapse(path, a):
@@ -171,15 +173,27 @@ def orientation_prolates(path):
 def main():
     d = sys.argv[1]
     out = []
-    for a in COLLAPSE:
-        title = [f"### Collapse of p, alpha = {a} (seed-figures.md section 1)", ""]
-        if os.path.exists(os.path.join(d, f"collapse-{a}.json")):
-            out += title + collapse(os.path.join(d, f"collapse-{a}.json"), a) + [""]
-        elif os.path.exists(os.path.join(d, f"collapse-{a}.failed")):
+    for name in COLLAPSE_RUNS:
+        a = name.split("-")[0]
+        extra = ", with the dense follow-up (collapse-1.3-dense-a/b.toml)" if name != a else ""
+        title = [f"### Collapse of p, alpha = {a}{extra} (seed-figures.md section 1)", ""]
+        if os.path.exists(os.path.join(d, f"collapse-{name}.json")):
+            out += title + collapse(os.path.join(d, f"collapse-{name}.json"), a) + [""]
+        elif os.path.exists(os.path.join(d, f"collapse-{name}.failed")):
             e = COLLAPSE[a]
-            msg = open(os.path.join(d, f"collapse-{a}.failed")).read().strip()
+            msg = open(os.path.join(d, f"collapse-{name}.failed")).read().strip()
             out += title + ["| check | seed | this engine | distance | result |", "| --- | --- | --- | --- | --- |",
                             f"| phi_J and beta, alpha = {a} | {e[0]} ± {e[1]}, {e[2]} ± {e[3]} | no fit: {msg} | | FAIL |", ""]
+        diag = os.path.join(d, f"collapse-{name}-nowindow.json")
+        if os.path.exists(diag):
+            c = json.load(open(diag))
+            pj, b, st = c["phi_J"], c["beta"], c["stats"]
+            e = COLLAPSE[a]
+            dj = abs(pj["value"] - e[0]) / math.hypot(pj["error"], e[1])
+            db = abs(b["value"] - e[2]) / math.hypot(b["error"], e[3])
+            out += [f"Diagnostic (not the seed's protocol: the same fit without the |X| window, collapse-{name}-nowindow.args): "
+                    f"phi_J = {pj['value']:.4f} ± {pj['error']:.4f}, beta = {b['value']:.2f} ± {b['error']:.2f} "
+                    f"({dj:.1f} and {db:.1f} combined errors from the seed's), chi2/dof {st['chi2_per_dof']:.2f}, {st['points']} points.", ""]
     if os.path.exists(os.path.join(d, "mapping-1.3.json")):
         out += ["### Soft-to-hard mapping, alpha = 1.3 (seed-figures.md section 2)", ""] + mapping(os.path.join(d, "mapping-1.3.json")) + [""]
     if os.path.exists(os.path.join(d, "orientation-1.3.csv")):
