@@ -207,7 +207,9 @@ impl Kick<'_> {
 /// Whether a particle's position and velocities are all finite.
 #[inline]
 fn finite(pos: &Vec3, vel: &Vec3, omega: &Vec3) -> bool {
-    pos.iter().chain(vel.iter()).chain(omega.iter()).all(|x| x.is_finite())
+    // `x * 0` is 0 for a finite `x` and NaN otherwise: one comparison, no branch per component.
+    let zero = |v: &Vec3| v.x * 0.0 + v.y * 0.0 + v.z * 0.0;
+    zero(pos) + zero(vel) + zero(omega) == 0.0
 }
 
 /// Overdamped velocities of particle `i` (of species `species`, orientation `q`, height `y`)
@@ -724,5 +726,25 @@ impl Simulation {
             self.step()?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `finite` is false when any of the nine components is NaN or infinite, and true for
+    /// finite values up to the largest `f64`.
+    #[test]
+    fn finite_flags_each_non_finite_component() {
+        let big = Vec3::new(Real::MAX, -Real::MAX, 1e-300);
+        assert!(finite(&big, &big, &big));
+        for bad in [Real::NAN, Real::INFINITY, Real::NEG_INFINITY] {
+            for k in 0..9 {
+                let mut v = [big; 3];
+                v[k / 3][k % 3] = bad;
+                assert!(!finite(&v[0], &v[1], &v[2]), "component {k} = {bad}");
+            }
+        }
     }
 }
