@@ -13,7 +13,7 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::time::Duration;
+use std::time::Instant;
 
 fn bin() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_spherojam"));
@@ -131,13 +131,16 @@ fn killed_sweep_reruns_to_the_same_table() {
     let spec = write_spec(&root, &long);
     let reference_root = scratch("kill-ref");
     let ref_spec = write_spec(&reference_root, &long);
+    let start = Instant::now();
     assert!(bin().arg("sweep").arg(&ref_spec).arg("--quiet").status().unwrap().success());
+    let whole = start.elapsed();
     let reference = table(&reference_root.join("s.sweep"));
     let mut kills = 0;
-    for delay in [150u64, 400, 250, 600, 350, 900] {
+    // Kill times as fractions of the uninterrupted sweep's wall time (any machine's speed).
+    for fraction in [0.05, 0.15, 0.1, 0.25, 0.12, 0.3] {
         let mut child =
             bin().arg("sweep").arg(&spec).args(["--jobs", "2", "--quiet"]).spawn().unwrap();
-        std::thread::sleep(Duration::from_millis(delay));
+        std::thread::sleep(whole.mul_f64(fraction));
         if child.try_wait().unwrap().is_none() {
             child.kill().unwrap();
             child.wait().unwrap();
@@ -166,7 +169,9 @@ fn concurrent_sweeps_run_distinct_points_and_survive_a_kill() {
     let long = SPEC.replace("steps = 400", "steps = 2500");
     let reference_root = scratch("conc-ref");
     let ref_spec = write_spec(&reference_root, &long);
+    let start = Instant::now();
     assert!(bin().arg("sweep").arg(&ref_spec).arg("--quiet").status().unwrap().success());
+    let whole = start.elapsed();
     let reference = table(&reference_root.join("s.sweep"));
     let root = scratch("conc");
     let spec = write_spec(&root, &long);
@@ -183,7 +188,8 @@ fn concurrent_sweeps_run_distinct_points_and_survive_a_kill() {
     // Three local sweeps and a SLURM-style task at once; the first is killed mid-way.
     let mut victim = sweep(&[]);
     let others = [sweep(&[]), sweep(&[]), sweep(&["--task", "3"])];
-    std::thread::sleep(Duration::from_millis(400));
+    // A fifth of the uninterrupted sweep's wall time: four sweeps share the cores now.
+    std::thread::sleep(whole.mul_f64(0.2));
     let killed = victim.try_wait().unwrap().is_none();
     victim.kill().unwrap();
     victim.wait().unwrap();
