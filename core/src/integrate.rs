@@ -28,6 +28,9 @@
 
 use crate::contact::lane::{Lane, MAX_LANES, Mat3L, Vec3L};
 use crate::force::Dissipation;
+use crate::math::{Mat3, Real, Vec3};
+use crate::orientation::Quat;
+use crate::species::Species;
 
 /// The lane type of the integrator's rotational loops (each lane gets the bits of `f64`).
 #[cfg(feature = "simd")]
@@ -35,9 +38,6 @@ pub type IntegratorLane = wide::f64x4;
 /// The lane type of the integrator's rotational loops (each lane gets the bits of `f64`).
 #[cfg(not(feature = "simd"))]
 pub type IntegratorLane = Real;
-use crate::math::{Mat3, Real, Vec3};
-use crate::orientation::Quat;
-use crate::species::Species;
 
 /// Equations of motion.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -257,7 +257,7 @@ impl<L: Lane> RigidL<L> {
     }
 
     /// World-frame angular velocity `R I_body^-1 (l + h R^T tau)` after a half kick of the
-    /// body-frame angular momentum `l` by the world-frame torque `tau`, at orientation `q`.
+    /// body-frame angular momentum `l` by the world-frame torque `tau`, at rotation matrix `rot`.
     #[inline(always)]
     pub fn kicked_angular_velocity(
         &self,
