@@ -36,9 +36,8 @@ const BLOCK: usize = 64;
 const SLOTS: usize = BLOCK + MAX_LANES;
 
 // Candidate columns: separation, body A (axis, a^2, b^2), body B, warm start, the motion for
-// contact dissipation (v_i, omega_i, image v_j, omega_j; gathered for the packed contacts), then
-// the solve: G^-1 r, lambda, mu,
-// rejected (1 or 0).
+// contact dissipation (v_i, omega_i, image v_j, omega_j; gathered for the packed contacts only),
+// then the solve: G^-1 r, lambda, mu, rejected (1 or 0).
 const R: usize = 0;
 const UA: usize = 3;
 const A2A: usize = 6;
