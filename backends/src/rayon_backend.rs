@@ -19,7 +19,7 @@ use spherojam_core::{
     ForceBackend, ForceOutput, ForceTotals, SerialBackend, System, Totals,
     backend::{EllipsoidFrames, Frames, PairForce, SpheroidFrames, TOTALS_BLOCK, pair_force},
 };
-use spherojam_core::{NeighborList, PairEntry, backend::merge_largest};
+use spherojam_core::{NeighborList, PairEntry};
 use std::sync::Arc;
 
 /// Below this many listed pairs, threads cost more than they save (N = 64 has about 400).
@@ -337,23 +337,6 @@ impl ForceBackend for RayonBackend {
 
     fn executor(&self) -> &dyn Executor {
         &self.exec
-    }
-
-    fn needs_rebuild(&self, list: &NeighborList, state: &State, boxx: &LeesEdwards) -> bool {
-        let n = state.len();
-        if !self.parallel(n) || list.particles() != n {
-            return list.needs_rebuild(state, boxx);
-        }
-        const CHUNK: usize = 1024;
-        let top = self.pool().install(|| {
-            (0..n.div_ceil(CHUNK))
-                .into_par_iter()
-                .map(|c| {
-                    list.largest_displacements(state, boxx, c * CHUNK..((c + 1) * CHUNK).min(n))
-                })
-                .reduce(|| (0.0, 0.0), merge_largest)
-        });
-        list.exceeds_skin(top, boxx)
     }
 
     fn rebuild_list(

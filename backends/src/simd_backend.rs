@@ -241,8 +241,4 @@ impl ForceBackend for RayonSimdBackend {
     fn executor(&self) -> &dyn Executor {
         self.rayon.executor()
     }
-
-    fn needs_rebuild(&self, list: &NeighborList, state: &State, boxx: &LeesEdwards) -> bool {
-        self.rayon.needs_rebuild(list, state, boxx)
-    }
 }

@@ -443,13 +443,6 @@ pub trait ForceBackend: core::fmt::Debug + Send {
         list.build(state, table, boxx);
     }
 
-    /// Whether the list must be rebuilt for `state`: [`NeighborList::needs_rebuild`] by
-    /// default; a parallel backend may reduce [`NeighborList::largest_displacements`] of
-    /// chunks with [`crate::neighbor::merge_largest`], which gives the same answer.
-    fn needs_rebuild(&self, list: &NeighborList, state: &State, boxx: &LeesEdwards) -> bool {
-        list.needs_rebuild(state, boxx)
-    }
-
     /// The executor the backend's work runs on, shared with the integrator's loops
     /// ([`Sequential`] by default).
     fn executor(&self) -> &dyn Executor {

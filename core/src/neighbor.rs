@@ -144,24 +144,24 @@ impl NeighborList {
     /// Whether the list must be rebuilt for `state` (see the module doc for the criterion).
     pub fn needs_rebuild(&self, state: &State, boxx: &LeesEdwards) -> bool {
         self.ref_pos.len() != state.len()
-            || self.exceeds_skin(self.largest_displacements(state, boxx, 0..state.len()), boxx)
+            || self.exceeds_skin(self.largest_displacements(&state.pos, 0, boxx), boxx)
     }
 
     /// The two largest squared non-affine displacements `|u|^2` (module doc) since the last
-    /// build among the particles of `range` (which must be within the list's particle count);
-    /// merge those of several ranges with [`merge_largest`] (the result does not depend on the
-    /// split).
+    /// build among the particles `first..first + pos.len()`, at positions `pos` (which must be
+    /// within the list's particle count); merge those of several ranges with [`merge_largest`]
+    /// (the result does not depend on the split).
     pub fn largest_displacements(
         &self,
-        state: &State,
+        pos: &[Vec3],
+        first: usize,
         boxx: &LeesEdwards,
-        range: core::ops::Range<usize>,
     ) -> (Real, Real) {
         let e = boxx.strain() - self.ref_strain;
         // `merge_largest(top, (d, 0))` per particle, in the cheaper form of a scan (NaN
         // compares false and is skipped, as there).
         let (mut d1, mut d2) = (0.0, 0.0);
-        for (p, r) in state.pos[range.clone()].iter().zip(&self.ref_pos[range]) {
+        for (p, r) in pos.iter().zip(&self.ref_pos[first..first + pos.len()]) {
             let mut u = p - r;
             u.x -= e * r.y;
             let d = boxx.minimum_image(&u).0.norm_squared();
@@ -418,10 +418,10 @@ mod tests {
         let expected = (2.25, 1.5625);
         let fold = x.iter().fold((0.0, 0.0), |t, &x| merge_largest(t, (x * x, 0.0)));
         assert_eq!(fold, expected);
-        assert_eq!(list.largest_displacements(&state, &boxx, 0..n), expected);
+        assert_eq!(list.largest_displacements(&state.pos, 0, &boxx), expected);
         for cut in 0..=n {
-            let a = list.largest_displacements(&state, &boxx, 0..cut);
-            let b = list.largest_displacements(&state, &boxx, cut..n);
+            let a = list.largest_displacements(&state.pos[..cut], 0, &boxx);
+            let b = list.largest_displacements(&state.pos[cut..], cut, &boxx);
             assert_eq!(merge_largest(a, b), expected, "cut {cut}");
             assert_eq!(merge_largest(b, a), expected, "cut {cut}");
         }

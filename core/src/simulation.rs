@@ -12,7 +12,7 @@ use crate::integrate::{
 };
 use crate::lees_edwards::BoxError;
 use crate::math::{Real, Vec3};
-use crate::neighbor::{ListState, NeighborList};
+use crate::neighbor::{ListState, NeighborList, merge_largest};
 use crate::observe::{Sample, measure};
 use crate::state::State;
 use alloc::boxed::Box;
@@ -104,8 +104,45 @@ pub struct Snapshot {
     pub forces: Option<(ForceOutput, ForceTotals)>,
 }
 
-/// One force evaluation: list upkeep, the backend's pair forces, and the reservoir drag for
-/// inertial RD (overdamped RD balances the elastic forces against the drag instead).
+/// List upkeep before a force evaluation at `state`: a rebuild through the backend when the
+/// co-moving criterion of [`crate::neighbor`] asks for one. `top` holds the two largest squared
+/// displacements of `state`'s particles where the integrator measured them on its way
+/// ([`NeighborList::largest_displacements`] of its chunks, merged); otherwise they are measured
+/// here, in chunks on the backend's executor. Either way the decision is that of
+/// [`NeighborList::needs_rebuild`].
+fn upkeep(
+    backend: &mut dyn ForceBackend,
+    sys: &System,
+    state: &State,
+    list: &mut NeighborList,
+    top: Option<(Real, Real)>,
+) {
+    let n = state.len();
+    let stale = list.particles() != n || {
+        let top = top.unwrap_or_else(|| {
+            let exec = backend.executor();
+            let chunk = n.div_ceil(exec.split(n).max(1)).max(1);
+            let mut tops = alloc::vec![(0.0, 0.0); n.div_ceil(chunk)];
+            let list = &*list;
+            let mut tasks: Vec<Task<'_>> = Vec::new();
+            for (c, (top, pos)) in tops.iter_mut().zip(state.pos.chunks(chunk)).enumerate() {
+                tasks.push(Box::new(move || {
+                    *top = list.largest_displacements(pos, c * chunk, &sys.boxx)
+                }));
+            }
+            exec.run_tasks(&mut tasks);
+            drop(tasks);
+            tops.into_iter().fold((0.0, 0.0), merge_largest)
+        });
+        list.exceeds_skin(top, &sys.boxx)
+    };
+    if stale {
+        backend.rebuild_list(list, state, &sys.species, &sys.boxx);
+    }
+}
+
+/// One force evaluation after [`upkeep`]: the backend's pair forces, and the reservoir drag
+/// for inertial RD (overdamped RD balances the elastic forces against the drag instead).
 fn evaluate(
     backend: &mut dyn ForceBackend,
     sys: &System,
@@ -115,9 +152,6 @@ fn evaluate(
     dynamics: Dynamics,
     which: Totals,
 ) -> ForceTotals {
-    if backend.needs_rebuild(list, state, &sys.boxx) {
-        backend.rebuild_list(list, state, &sys.species, &sys.boxx);
-    }
     let totals = backend.compute(sys, state, list, out, which);
     if dynamics == Dynamics::Inertial {
         add_reservoir_drag(sys, state, out);
@@ -449,6 +483,7 @@ impl Simulation {
     fn ensure_forces(&mut self) {
         if !self.forces_valid {
             let which = self.totals_for(self.step);
+            upkeep(&mut *self.backend, &self.sys, &self.state, &mut self.list, None);
             self.totals = evaluate(
                 &mut *self.backend,
                 &self.sys,
@@ -473,6 +508,7 @@ impl Simulation {
             let mut list = self.list.clone();
             let mut out = ForceOutput::default();
             let (sys, state, dynamics) = (&self.sys, &self.state, self.dynamics);
+            upkeep(&mut *self.backend, sys, state, &mut list, None);
             let totals = evaluate(
                 &mut *self.backend,
                 sys,
@@ -544,21 +580,26 @@ impl Simulation {
         self.spin.resize(n, Vec3::zeros());
         self.rigid.clear();
         self.rigid.extend(self.sys.species.species.iter().map(|sp| Rigid::new(sp, h)));
+        // The list's displacement check of the predicted positions, chunk by chunk as they
+        // are written (a list of another particle count is rebuilt anyway).
+        let mut tops = alloc::vec![(0.0, 0.0); n.div_ceil(chunk)];
+        let measure = self.list.particles() == n;
         {
             // Half kick, drift, free rotation; the state the forces are evaluated at has the
             // velocities predicted with the old forces.
-            let (sys, f, rigid) = (&self.sys, &self.forces, &self.rigid);
+            let (sys, f, rigid, list) = (&self.sys, &self.forces, &self.rigid, &self.list);
             let (s, p) = (&mut self.state, &mut self.pred);
             let (species, omega) = (&s.species, &s.omega);
             let mut tasks: Vec<Task<'_>> = Vec::new();
             let mut start = 0;
-            for ((((pos, vel), quat), spin), ((ppos, pquat), (pvel, pomega))) in s
+            for (((((pos, vel), quat), spin), ((ppos, pquat), (pvel, pomega))), top) in s
                 .pos
                 .chunks_mut(chunk)
                 .zip(s.vel.chunks_mut(chunk))
                 .zip(s.quat.chunks_mut(chunk))
                 .zip(self.spin.chunks_mut(chunk))
                 .zip(p.chunks_mut(chunk))
+                .zip(tops.iter_mut())
             {
                 let first = start;
                 start += pos.len();
@@ -572,6 +613,9 @@ impl Simulation {
                         let _ = sys.boxx.wrap(&mut pos[k], &mut v);
                         (vel[k], ppos[k], pvel[k]) = (v, pos[k], v + dv);
                     }
+                    if measure {
+                        *top = list.largest_displacements(ppos, first, &sys.boxx);
+                    }
                     // Rotation in lanes of particles, the rest one at a time.
                     let kick = Kick { rigid, species, torque: &f.torque, first, h };
                     let k = kick.rotate::<IntegratorLane>(0, dt, omega, quat, spin, pquat, pomega);
@@ -580,6 +624,8 @@ impl Simulation {
             }
             self.backend.executor().run_tasks(&mut tasks);
         }
+        let top = tops.into_iter().fold((0.0, 0.0), merge_largest);
+        upkeep(&mut *self.backend, &self.sys, &self.pred, &mut self.list, Some(top));
         let which = self.totals_for(self.step + 1);
         self.totals = evaluate(
             &mut *self.backend,
@@ -640,19 +686,23 @@ impl Simulation {
             self.pred.clone_from(&self.state);
         }
         self.wraps.resize(n, 0);
+        // The list's displacement check of the predicted positions, as in `verlet_step`.
+        let mut tops = alloc::vec![(0.0, 0.0); n.div_ceil(chunk)];
+        let measure = self.list.particles() == n;
         {
             // The stored velocities are those of force balance at the current state (from its
             // forces); then the predictor at t + dt.
-            let (sys, f) = (&self.sys, &self.forces);
+            let (sys, f, list) = (&self.sys, &self.forces, &self.list);
             let (s, p) = (&mut self.state, &mut self.pred);
             let (species, pos, quat) = (&s.species, &s.pos, &s.quat);
             let mut tasks: Vec<Task<'_>> = Vec::new();
-            for (c, (((vel, omega), wraps), ((ppos, pquat), (pvel, pomega)))) in s
+            for (c, ((((vel, omega), wraps), ((ppos, pquat), (pvel, pomega))), top)) in s
                 .vel
                 .chunks_mut(chunk)
                 .zip(s.omega.chunks_mut(chunk))
                 .zip(self.wraps.chunks_mut(chunk))
                 .zip(p.chunks_mut(chunk))
+                .zip(tops.iter_mut())
                 .enumerate()
             {
                 tasks.push(Box::new(move || {
@@ -665,10 +715,15 @@ impl Simulation {
                         (pvel[k], pomega[k]) = (v, w);
                         wraps[k] = sys.boxx.wrap(&mut ppos[k], &mut pvel[k]);
                     }
+                    if measure {
+                        *top = list.largest_displacements(ppos, c * chunk, &sys.boxx);
+                    }
                 }));
             }
             self.backend.executor().run_tasks(&mut tasks);
         }
+        let top = tops.into_iter().fold((0.0, 0.0), merge_largest);
+        upkeep(&mut *self.backend, &self.sys, &self.pred, &mut self.list, Some(top));
         // The predictor's totals are not used.
         evaluate(
             &mut *self.backend,
