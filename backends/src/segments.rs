@@ -1,16 +1,18 @@
 //! The segmented scatter of `rayon` and `rayon-simd`, for the force evaluations that sum only
 //! the overlap guard ([`Totals::Guard`], every step that is not sampled): the list, sorted by
-//! its first particle `i`, is cut into segments at particle boundaries, one task each. A particle that
-//! only pairs within its own segment (most of them) gets its contributions added as the
-//! pipeline emits them, in list order, which is the serial scatter's order; a *boundary*
-//! particle (one that is the `j` of a pair in an earlier segment) gets its contributions
-//! recorded per pair and summed afterwards in increasing pair index, as the ordered gather of
-//! the rayon backend does. Either way each particle's sum has the serial operations in the
-//! serial order, so the result is bit-identical to `serial` whatever the cut; the guard's
-//! totals (a count and a maximum with the earliest pair winning ties) do not depend on the
-//! order at all.
+//! its first particle `i`, is cut into segments at particle boundaries, one task each. A
+//! particle that only pairs within its own segment (most of them) gets its contributions
+//! added as the pipeline emits them, in list order, which is the serial scatter's order. A
+//! *boundary* particle (one that is the `j` of a pair in an earlier segment) gets the
+//! contributions of its *first* segment (that of its lowest pair index) added there as they
+//! are emitted, from zero, into an accumulator of that segment; those of later segments are
+//! recorded per pair, and afterwards the accumulator is continued with them in increasing pair
+//! index, as the ordered gather of the rayon backend does. Either way each particle's sum has
+//! the serial operations in the serial order, so the result is bit-identical to `serial`
+//! whatever the cut; the guard's totals (a count and a maximum with the earliest pair winning
+//! ties) do not depend on the order at all.
 
-use crate::rayon_backend::{Gather, SECOND, ordered_sum};
+use crate::rayon_backend::{Gather, SECOND};
 use crate::simd_backend::SimdLane;
 use rayon::prelude::*;
 use spherojam_core::State;
@@ -26,6 +28,12 @@ use std::thread::LocalKey;
 /// (the README's benchmarks compare one, two and eight).
 pub(crate) const SEGMENTS_PER_THREAD: usize = 1;
 
+/// Not a boundary particle (in [`Segments::first`]).
+const INNER: u32 = u32::MAX;
+
+/// A particle's force, torque and contact count as the serial scatter sums them.
+type Sum = (Vec3, Vec3, u32);
+
 /// The cut of a list into segments and the incidence of its boundary particles.
 #[derive(Debug, Default)]
 pub(crate) struct Segments {
@@ -36,16 +44,22 @@ pub(crate) struct Segments {
     /// `pairs[s]..pairs[s + 1]` (those whose `i` it holds).
     particles: Vec<usize>,
     pairs: Vec<usize>,
-    /// Whether each particle is a boundary particle.
-    boundary: Vec<bool>,
-    /// The boundary particles in increasing order; segment `s` holds `firsts[s]..firsts[s + 1]`.
+    /// Per particle: the first segment of a boundary particle, [`INNER`] for the others.
+    first: Vec<u32>,
+    /// Per particle: a boundary particle's slot in `acc`.
+    slot: Vec<u32>,
+    /// The accumulators of the boundary particles, those of segment `s` (the particles whose
+    /// first segment it is) at `acc_start[s]..acc_start[s + 1]`.
+    acc: Vec<Sum>,
+    acc_start: Vec<usize>,
+    /// The boundary particles in increasing order.
     which: Vec<u32>,
-    firsts: Vec<usize>,
-    /// Pair indices of boundary particle `b`: `items[start[b]..start[b + 1]]`, increasing, the
-    /// top bit set where the particle is the pair's `j`.
+    /// Pair indices of boundary particle `b` (in `which`) beyond its first segment:
+    /// `items[start[b]..start[b + 1]]`, increasing, the top bit set where the particle is the
+    /// pair's `j`.
     start: Vec<u32>,
     items: Vec<u32>,
-    /// Per-pair results of the pairs with a boundary particle (stale elsewhere).
+    /// Per-pair results of the pairs recorded for a boundary particle (stale elsewhere).
     results: Vec<Option<Gather>>,
 }
 
@@ -76,31 +90,43 @@ impl Segments {
         }
         particles.push(n);
         cuts.push(pairs.len());
-        self.boundary.clear();
-        self.boundary.resize(n, false);
+        // First segments and slots, in the order of the pairs (the lowest pair index first).
+        self.first.clear();
+        self.first.resize(n, INNER);
+        self.slot.clear();
+        self.slot.resize(n, 0);
+        self.acc_start.clear();
+        let mut slots = 0;
         for s in 0..count {
+            self.acc_start.push(slots);
             for e in &pairs[cuts[s]..cuts[s + 1]] {
-                if e.j as usize >= particles[s + 1] {
-                    self.boundary[e.j as usize] = true;
+                let j = e.j as usize;
+                if j >= particles[s + 1] && self.first[j] == INNER {
+                    (self.first[j], self.slot[j]) = (s as u32, slots as u32);
+                    slots += 1;
                 }
             }
         }
+        self.acc_start.push(slots);
+        self.acc.resize(slots, (Vec3::zeros(), Vec3::zeros(), 0));
         self.which.clear();
-        self.which.extend((0..n as u32).filter(|&p| self.boundary[p as usize]));
-        self.firsts.clear();
-        self.firsts
-            .extend(particles.iter().map(|&p| self.which.partition_point(|&b| (b as usize) < p)));
-        // Slot of each boundary particle, then its pairs in list order.
-        let mut slot = vec![u32::MAX; n];
+        self.which.extend((0..n as u32).filter(|&p| self.first[p as usize] != INNER));
+        // Index of each boundary particle in `which`, then its pairs beyond its first
+        // segment, in list order.
+        let mut index = vec![u32::MAX; n];
         for (b, &p) in self.which.iter().enumerate() {
-            slot[p as usize] = b as u32;
+            index[p as usize] = b as u32;
         }
+        let later = |k: usize, p: u32| {
+            let f = self.first[p as usize];
+            f != INNER && k >= cuts[f as usize + 1]
+        };
         self.start.clear();
         self.start.resize(self.which.len() + 1, 0);
-        for e in pairs {
+        for (k, e) in pairs.iter().enumerate() {
             for p in [e.i, e.j] {
-                if self.boundary[p as usize] {
-                    self.start[slot[p as usize] as usize + 1] += 1;
+                if later(k, p) {
+                    self.start[index[p as usize] as usize + 1] += 1;
                 }
             }
         }
@@ -112,8 +138,8 @@ impl Segments {
         self.items.resize(self.start[self.which.len()] as usize, 0);
         for (k, e) in pairs.iter().enumerate() {
             for (p, role) in [(e.i, 0), (e.j, SECOND)] {
-                if self.boundary[p as usize] {
-                    let b = slot[p as usize] as usize;
+                if later(k, p) {
+                    let b = index[p as usize] as usize;
                     self.items[fill[b] as usize] = k as u32 | role;
                     fill[b] += 1;
                 }
@@ -127,8 +153,9 @@ impl Segments {
     }
 
     /// The pair pass of the guard-only evaluation of `n` particles on the current rayon pool:
-    /// `pass` per segment with the direct scatter, then the boundary particles' ordered sums.
-    /// Writes every entry of `out`; returns the guard's totals.
+    /// `pass` per segment with the direct scatter, then the boundary particles' sums continued
+    /// in pair order, split evenly over as many tasks as there are segments. Writes every
+    /// entry of `out`; returns the guard's totals.
     pub(crate) fn scatter(
         &mut self,
         pass: &(impl SegmentPass + Sync),
@@ -139,78 +166,109 @@ impl Segments {
         out.resize(n);
         self.results.resize(list.pairs().len(), None);
         let Segments {
-            particles, pairs: cuts, boundary, which, firsts, start, items, results, ..
+            particles,
+            pairs: cuts,
+            first,
+            slot,
+            acc,
+            acc_start,
+            which,
+            start,
+            items,
+            results,
+            ..
         } = self;
         let count = particles.len() - 1;
-        // Disjoint slices per segment: its particles' outputs, its entries and their results.
+        // Disjoint slices per segment: its particles' outputs, its entries and their
+        // results, and the accumulators of the boundary particles it comes first for.
         let mut tasks = Vec::with_capacity(count);
         let (mut f, mut t, mut c) =
             (&mut out.force[..], &mut out.torque[..], &mut out.contacts[..]);
-        let (mut es, mut rs) = (list.pairs_mut(), &mut results[..]);
+        let (mut es, mut rs, mut ac) = (list.pairs_mut(), &mut results[..], &mut acc[..]);
         for s in 0..count {
             let (np, ne) = (particles[s + 1] - particles[s], cuts[s + 1] - cuts[s]);
+            let na = acc_start[s + 1] - acc_start[s];
             let (f0, f1) = core::mem::take(&mut f).split_at_mut(np);
             let (t0, t1) = core::mem::take(&mut t).split_at_mut(np);
             let (c0, c1) = core::mem::take(&mut c).split_at_mut(np);
             let (e0, e1) = core::mem::take(&mut es).split_at_mut(ne);
             let (r0, r1) = core::mem::take(&mut rs).split_at_mut(ne);
-            (f, t, c, es, rs) = (f1, t1, c1, e1, r1);
-            tasks.push((particles[s], f0, t0, c0, e0, r0));
+            let (a0, a1) = core::mem::take(&mut ac).split_at_mut(na);
+            (f, t, c, es, rs, ac) = (f1, t1, c1, e1, r1, a1);
+            tasks.push((s, particles[s], f0, t0, c0, e0, r0, a0));
         }
-        let boundary = &boundary[..];
+        let (first, slot) = (&first[..], &slot[..]);
         let totals: Vec<ForceTotals> = tasks
             .into_par_iter()
-            .map(|(a, f, t, c, entries, res)| {
+            .map(|(s, a, f, t, c, entries, res, acc)| {
                 f.fill(Vec3::zeros());
                 t.fill(Vec3::zeros());
                 c.fill(0);
+                acc.fill((Vec3::zeros(), Vec3::zeros(), 0));
+                let (s, a0) = (s as u32, acc_start[s]);
                 let mut tot = ForceTotals::default();
                 pass.run(entries, |idx, ei, ej, p| {
                     tot.add(p, ei, ej, Totals::Guard);
                     let (i, j) = (ei as usize, ej as usize);
-                    let (bi, bj) = (boundary[i], boundary[j]);
-                    if bi || bj {
+                    // `i` is in this segment; a `j` beyond it is a boundary particle.
+                    let (fi, fj) = (first[i], first[j]);
+                    if fi != INNER || (fj != INNER && fj != s) {
                         res[idx] = Some(Gather::from(p));
                     }
-                    // The serial scatter's operations; a `j` beyond this segment is a
-                    // boundary particle.
-                    if !bi {
+                    // The serial scatter's operations.
+                    if fi == INNER {
                         (f[i - a], t[i - a], c[i - a]) =
                             (f[i - a] + p.f_i, t[i - a] + p.tau_i, c[i - a] + 1);
                     }
-                    if !bj {
+                    if fj == INNER {
                         (f[j - a], t[j - a], c[j - a]) =
                             (f[j - a] - p.f_i, t[j - a] + p.tau_j, c[j - a] + 1);
+                    } else if fj == s {
+                        let q = &mut acc[slot[j] as usize - a0];
+                        *q = (q.0 - p.f_i, q.1 + p.tau_j, q.2 + 1);
                     }
                 });
                 tot
             })
             .collect();
-        // The boundary particles: every contribution in increasing pair index (a pair was
-        // emitted, and its result written this pass, exactly when `mu >= 1` is false).
-        let (pairs, results) = (list.pairs(), &results[..]);
+        // The boundary particles: each accumulator continued with the later contributions in
+        // increasing pair index (a pair was emitted, and its result written this pass,
+        // exactly when `mu >= 1` is false), in even shares of the boundary particles.
+        let (pairs, results, acc) = (list.pairs(), &results[..], &acc[..]);
         let mut tasks = Vec::with_capacity(count);
         let (mut f, mut t, mut c) =
             (&mut out.force[..], &mut out.torque[..], &mut out.contacts[..]);
+        let mut from = 0;
         for s in 0..count {
-            let np = particles[s + 1] - particles[s];
-            let (f0, f1) = core::mem::take(&mut f).split_at_mut(np);
-            let (t0, t1) = core::mem::take(&mut t).split_at_mut(np);
-            let (c0, c1) = core::mem::take(&mut c).split_at_mut(np);
+            let (lo, hi) = (s * which.len() / count, (s + 1) * which.len() / count);
+            let to = if s + 1 == count { n } else { which.get(hi).map_or(n, |&p| p as usize) };
+            let (f0, f1) = core::mem::take(&mut f).split_at_mut(to - from);
+            let (t0, t1) = core::mem::take(&mut t).split_at_mut(to - from);
+            let (c0, c1) = core::mem::take(&mut c).split_at_mut(to - from);
             (f, t, c) = (f1, t1, c1);
-            tasks.push((particles[s], &which[firsts[s]..firsts[s + 1]], firsts[s], f0, t0, c0));
+            tasks.push((from, lo, &which[lo..hi], f0, t0, c0));
+            from = to;
         }
-        tasks.into_par_iter().for_each(|(a, ps, b0, f, t, c)| {
+        tasks.into_par_iter().for_each(|(a, b0, ps, f, t, c)| {
             for (b, &p) in ps.iter().enumerate() {
                 let b = b0 + b;
-                let mine = &items[start[b] as usize..start[b + 1] as usize];
-                // Emitted unless `mu >= 1` (a NaN `mu` is emitted, as in the pipeline).
-                let emitted = |k: usize| match pairs[k].mu >= 1.0 {
-                    true => None,
-                    false => Some(results[k].as_ref().expect("an emitted pair has a result")),
-                };
+                let (mut fs, mut ts, mut cs) = acc[slot[p as usize] as usize];
+                for &item in &items[start[b] as usize..start[b + 1] as usize] {
+                    let k = (item & !SECOND) as usize;
+                    // Emitted unless `mu >= 1` (a NaN `mu` is emitted, as in the pipeline).
+                    if pairs[k].mu >= 1.0 {
+                        continue;
+                    }
+                    let pf = results[k].as_ref().expect("an emitted pair has a result");
+                    if item & SECOND == 0 {
+                        (fs, ts) = (fs + pf.f_i, ts + pf.tau_i);
+                    } else {
+                        (fs, ts) = (fs - pf.f_i, ts + pf.tau_j);
+                    }
+                    cs += 1;
+                }
                 let q = p as usize - a;
-                (f[q], t[q], c[q]) = ordered_sum(mine, emitted);
+                (f[q], t[q], c[q]) = (fs, ts, cs);
             }
         });
         let mut total = ForceTotals::default();
