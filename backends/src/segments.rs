@@ -6,14 +6,12 @@
 //! *boundary* particle (one that is the `j` of a pair in an earlier segment) gets the
 //! contributions of its *first* segment (that of its lowest pair index) added there as they
 //! are emitted, from zero, into an accumulator of that segment; those of later segments are
-//! recorded per pair, and afterwards the accumulator is continued with them in increasing pair
-//! index, as the ordered gather of the rayon backend does. Either way each particle's sum has
-//! the serial operations in the serial order, so the result is bit-identical to `serial`
-//! whatever the cut; the guard's totals (a count and a maximum with the earliest pair winning
-//! ties) do not depend on the order at all.
+//! recorded into slots assigned at the list's update, and afterwards the accumulator is
+//! continued with them in increasing pair index, as the ordered gather of the rayon backend
+//! does. Either way each particle's sum has the serial operations in the serial order, so the
+//! result is bit-identical to `serial` whatever the cut; the guard's totals (a count and a
+//! maximum with the earliest pair winning ties) do not depend on the order at all.
 
-use crate::rayon_backend::{Gather, SECOND};
-use crate::simd_backend::SimdLane;
 use rayon::prelude::*;
 use spherojam_core::State;
 use spherojam_core::backend::{Frames, PairForce, Pipeline, pair_force};
@@ -24,15 +22,27 @@ use spherojam_core::{NeighborList, PairEntry};
 use std::cell::RefCell;
 use std::thread::LocalKey;
 
+use crate::simd_backend::SimdLane;
+
 /// Segments per pool thread: more balance the load better but make more boundary particles
 /// (the README's benchmarks compare one, two and eight).
 pub(crate) const SEGMENTS_PER_THREAD: usize = 1;
 
-/// Not a boundary particle (in [`Segments::first`]).
-const INNER: u32 = u32::MAX;
+/// Not a boundary particle (in [`Segments::first`]); no slot (in [`Segments::dest`]).
+const NONE: u32 = u32::MAX;
 
 /// A particle's force, torque and contact count as the serial scatter sums them.
 type Sum = (Vec3, Vec3, u32);
+
+/// A recorded contribution to a boundary particle: the force as it is added (`-f_i` where the
+/// particle is the pair's `j`: `a + (-b)` is `a - b`, bit for bit), the torque, and the pass
+/// that wrote it (a slot of a pair that did not overlap keeps an older pass).
+#[derive(Clone, Copy, Debug, Default)]
+struct Record {
+    f: Vec3,
+    t: Vec3,
+    pass: u64,
+}
 
 /// The cut of a list into segments and the incidence of its boundary particles.
 #[derive(Debug, Default)]
@@ -44,7 +54,7 @@ pub(crate) struct Segments {
     /// `pairs[s]..pairs[s + 1]` (those whose `i` it holds).
     particles: Vec<usize>,
     pairs: Vec<usize>,
-    /// Per particle: the first segment of a boundary particle, [`INNER`] for the others.
+    /// Per particle: the first segment of a boundary particle, [`NONE`] for the others.
     first: Vec<u32>,
     /// Per particle: a boundary particle's slot in `acc`.
     slot: Vec<u32>,
@@ -54,13 +64,18 @@ pub(crate) struct Segments {
     acc_start: Vec<usize>,
     /// The boundary particles in increasing order.
     which: Vec<u32>,
-    /// Pair indices of boundary particle `b` (in `which`) beyond its first segment:
-    /// `items[start[b]..start[b + 1]]`, increasing, the top bit set where the particle is the
-    /// pair's `j`.
+    /// Per pair, the slots in `records` of its contributions to `i` and `j` where they are
+    /// recorded ([`NONE`] elsewhere); the slots of segment `s` are
+    /// `record_start[s]..record_start[s + 1]`, in pair order.
+    dest: Vec<[u32; 2]>,
+    records: Vec<Record>,
+    record_start: Vec<usize>,
+    /// The slots of boundary particle `b` (in `which`), in increasing pair index:
+    /// `items[start[b]..start[b + 1]]`.
     start: Vec<u32>,
     items: Vec<u32>,
-    /// Per-pair results of the pairs recorded for a boundary particle (stale elsewhere).
-    results: Vec<Option<Gather>>,
+    /// Passes run (the stamp of this pass's records).
+    passes: u64,
 }
 
 impl Segments {
@@ -90,9 +105,9 @@ impl Segments {
         }
         particles.push(n);
         cuts.push(pairs.len());
-        // First segments and slots, in the order of the pairs (the lowest pair index first).
+        // First segments and accumulator slots, in pair order (the lowest pair index first).
         self.first.clear();
-        self.first.resize(n, INNER);
+        self.first.resize(n, NONE);
         self.slot.clear();
         self.slot.resize(n, 0);
         self.acc_start.clear();
@@ -101,7 +116,7 @@ impl Segments {
             self.acc_start.push(slots);
             for e in &pairs[cuts[s]..cuts[s + 1]] {
                 let j = e.j as usize;
-                if j >= particles[s + 1] && self.first[j] == INNER {
+                if j >= particles[s + 1] && self.first[j] == NONE {
                     (self.first[j], self.slot[j]) = (s as u32, slots as u32);
                     slots += 1;
                 }
@@ -110,37 +125,52 @@ impl Segments {
         self.acc_start.push(slots);
         self.acc.resize(slots, (Vec3::zeros(), Vec3::zeros(), 0));
         self.which.clear();
-        self.which.extend((0..n as u32).filter(|&p| self.first[p as usize] != INNER));
-        // Index of each boundary particle in `which`, then its pairs beyond its first
-        // segment, in list order.
-        let mut index = vec![u32::MAX; n];
+        self.which.extend((0..n as u32).filter(|&p| self.first[p as usize] != NONE));
+        // Index of each boundary particle in `which`; then a record slot for each of its
+        // contributions beyond its first segment, in pair order.
+        let mut index = vec![NONE; n];
         for (b, &p) in self.which.iter().enumerate() {
             index[p as usize] = b as u32;
         }
+        let (first, cuts) = (&self.first, &self.pairs);
         let later = |k: usize, p: u32| {
-            let f = self.first[p as usize];
-            f != INNER && k >= cuts[f as usize + 1]
+            let f = first[p as usize];
+            f != NONE && k >= cuts[f as usize + 1]
         };
         self.start.clear();
         self.start.resize(self.which.len() + 1, 0);
-        for (k, e) in pairs.iter().enumerate() {
-            for p in [e.i, e.j] {
-                if later(k, p) {
-                    self.start[index[p as usize] as usize + 1] += 1;
+        self.dest.clear();
+        self.dest.resize(pairs.len(), [NONE; 2]);
+        self.record_start.clear();
+        let mut records = 0;
+        for s in 0..count {
+            self.record_start.push(records);
+            for k in cuts[s]..cuts[s + 1] {
+                let e = &pairs[k];
+                for (r, p) in [e.i, e.j].into_iter().enumerate() {
+                    if later(k, p) {
+                        self.start[index[p as usize] as usize + 1] += 1;
+                        self.dest[k][r] = records as u32;
+                        records += 1;
+                    }
                 }
             }
         }
+        self.record_start.push(records);
+        self.records.clear();
+        self.records.resize(records, Record::default());
+        self.passes = 0;
         for b in 0..self.which.len() {
             self.start[b + 1] += self.start[b];
         }
         let mut fill = self.start.clone();
         self.items.clear();
-        self.items.resize(self.start[self.which.len()] as usize, 0);
+        self.items.resize(records, 0);
         for (k, e) in pairs.iter().enumerate() {
-            for (p, role) in [(e.i, 0), (e.j, SECOND)] {
-                if later(k, p) {
+            for (r, p) in [e.i, e.j].into_iter().enumerate() {
+                if self.dest[k][r] != NONE {
                     let b = index[p as usize] as usize;
-                    self.items[fill[b] as usize] = k as u32 | role;
+                    self.items[fill[b] as usize] = self.dest[k][r];
                     fill[b] += 1;
                 }
             }
@@ -164,7 +194,7 @@ impl Segments {
         out: &mut ForceOutput,
     ) -> ForceTotals {
         out.resize(n);
-        self.results.resize(list.pairs().len(), None);
+        self.passes += 1;
         let Segments {
             particles,
             pairs: cuts,
@@ -173,68 +203,76 @@ impl Segments {
             acc,
             acc_start,
             which,
+            dest,
+            records,
+            record_start,
             start,
             items,
-            results,
+            passes,
             ..
         } = self;
-        let count = particles.len() - 1;
-        // Disjoint slices per segment: its particles' outputs, its entries and their
-        // results, and the accumulators of the boundary particles it comes first for.
+        let (count, now) = (particles.len() - 1, *passes);
+        // Disjoint slices per segment: its particles' outputs, its entries, the accumulators
+        // of the boundary particles it comes first for, and its record slots.
         let mut tasks = Vec::with_capacity(count);
         let (mut f, mut t, mut c) =
             (&mut out.force[..], &mut out.torque[..], &mut out.contacts[..]);
-        let (mut es, mut rs, mut ac) = (list.pairs_mut(), &mut results[..], &mut acc[..]);
+        let (mut es, mut ac, mut rs) = (list.pairs_mut(), &mut acc[..], &mut records[..]);
         for s in 0..count {
             let (np, ne) = (particles[s + 1] - particles[s], cuts[s + 1] - cuts[s]);
             let na = acc_start[s + 1] - acc_start[s];
+            let nr = record_start[s + 1] - record_start[s];
             let (f0, f1) = core::mem::take(&mut f).split_at_mut(np);
             let (t0, t1) = core::mem::take(&mut t).split_at_mut(np);
             let (c0, c1) = core::mem::take(&mut c).split_at_mut(np);
             let (e0, e1) = core::mem::take(&mut es).split_at_mut(ne);
-            let (r0, r1) = core::mem::take(&mut rs).split_at_mut(ne);
             let (a0, a1) = core::mem::take(&mut ac).split_at_mut(na);
-            (f, t, c, es, rs, ac) = (f1, t1, c1, e1, r1, a1);
-            tasks.push((s, particles[s], f0, t0, c0, e0, r0, a0));
+            let (r0, r1) = core::mem::take(&mut rs).split_at_mut(nr);
+            (f, t, c, es, ac, rs) = (f1, t1, c1, e1, a1, r1);
+            tasks.push((s, f0, t0, c0, e0, a0, r0));
         }
-        let (first, slot) = (&first[..], &slot[..]);
+        let (first, slot, dest) = (&first[..], &slot[..], &dest[..]);
         let totals: Vec<ForceTotals> = tasks
             .into_par_iter()
-            .map(|(s, a, f, t, c, entries, res, acc)| {
+            .map(|(s, f, t, c, entries, acc, rec)| {
                 f.fill(Vec3::zeros());
                 t.fill(Vec3::zeros());
                 c.fill(0);
                 acc.fill((Vec3::zeros(), Vec3::zeros(), 0));
-                let (s, a0) = (s as u32, acc_start[s]);
+                let (a, a0, r0) = (particles[s], acc_start[s], record_start[s]);
+                let dest = &dest[cuts[s]..cuts[s + 1]];
+                let s = s as u32;
                 let mut tot = ForceTotals::default();
                 pass.run(entries, |idx, ei, ej, p| {
                     tot.add(p, ei, ej, Totals::Guard);
                     let (i, j) = (ei as usize, ej as usize);
                     // `i` is in this segment; a `j` beyond it is a boundary particle.
                     let (fi, fj) = (first[i], first[j]);
-                    if fi != INNER || (fj != INNER && fj != s) {
-                        res[idx] = Some(Gather::from(p));
-                    }
-                    // The serial scatter's operations.
-                    if fi == INNER {
+                    // The serial scatter's operations, or a record of them.
+                    if fi == NONE {
                         (f[i - a], t[i - a], c[i - a]) =
                             (f[i - a] + p.f_i, t[i - a] + p.tau_i, c[i - a] + 1);
+                    } else {
+                        rec[dest[idx][0] as usize - r0] =
+                            Record { f: p.f_i, t: p.tau_i, pass: now };
                     }
-                    if fj == INNER {
+                    if fj == NONE {
                         (f[j - a], t[j - a], c[j - a]) =
                             (f[j - a] - p.f_i, t[j - a] + p.tau_j, c[j - a] + 1);
                     } else if fj == s {
                         let q = &mut acc[slot[j] as usize - a0];
                         *q = (q.0 - p.f_i, q.1 + p.tau_j, q.2 + 1);
+                    } else {
+                        rec[dest[idx][1] as usize - r0] =
+                            Record { f: -p.f_i, t: p.tau_j, pass: now };
                     }
                 });
                 tot
             })
             .collect();
-        // The boundary particles: each accumulator continued with the later contributions in
-        // increasing pair index (a pair was emitted, and its result written this pass,
-        // exactly when `mu >= 1` is false), in even shares of the boundary particles.
-        let (pairs, results, acc) = (list.pairs(), &results[..], &acc[..]);
+        // The boundary particles: each accumulator continued with the records of this pass in
+        // increasing pair index, in even shares of the boundary particles.
+        let (records, acc) = (&records[..], &acc[..]);
         let mut tasks = Vec::with_capacity(count);
         let (mut f, mut t, mut c) =
             (&mut out.force[..], &mut out.torque[..], &mut out.contacts[..]);
@@ -253,19 +291,11 @@ impl Segments {
             for (b, &p) in ps.iter().enumerate() {
                 let b = b0 + b;
                 let (mut fs, mut ts, mut cs) = acc[slot[p as usize] as usize];
-                for &item in &items[start[b] as usize..start[b + 1] as usize] {
-                    let k = (item & !SECOND) as usize;
-                    // Emitted unless `mu >= 1` (a NaN `mu` is emitted, as in the pipeline).
-                    if pairs[k].mu >= 1.0 {
-                        continue;
+                for &r in &items[start[b] as usize..start[b + 1] as usize] {
+                    let r = &records[r as usize];
+                    if r.pass == now {
+                        (fs, ts, cs) = (fs + r.f, ts + r.t, cs + 1);
                     }
-                    let pf = results[k].as_ref().expect("an emitted pair has a result");
-                    if item & SECOND == 0 {
-                        (fs, ts) = (fs + pf.f_i, ts + pf.tau_i);
-                    } else {
-                        (fs, ts) = (fs - pf.f_i, ts + pf.tau_j);
-                    }
-                    cs += 1;
                 }
                 let q = p as usize - a;
                 (f[q], t[q], c[q]) = (fs, ts, cs);
