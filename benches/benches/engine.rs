@@ -35,9 +35,10 @@ fn engine(c: &mut Criterion) {
                     })
                 });
                 g.finish();
+                // Ten steps per iteration, in one batch as a run takes them.
                 let mut g = c.benchmark_group("step");
-                g.throughput(Throughput::Elements(n as u64));
-                g.bench_function(&id, |b| b.iter(|| sim.step().unwrap()));
+                g.throughput(Throughput::Elements(10 * n as u64));
+                g.bench_function(&id, |b| b.iter(|| sim.steps(10).unwrap()));
                 g.finish();
                 let mut g = c.benchmark_group("rebuild");
                 g.throughput(Throughput::Elements(n as u64));

@@ -1,6 +1,7 @@
 //! Step timing for A/B comparisons on a noisy machine: the best of several repetitions of
 //! stepping a cached bench state (prolate), so that two builds alternated in the same minutes
-//! can be compared. `cargo run --release -p spherojam-benches --example steptime -- N BACKEND
+//! can be compared. The steps of a repetition run as one batch
+//! (`spherojam_core::Simulation::steps`, as a run takes them between samples). `cargo run --release -p spherojam-benches --example steptime -- N BACKEND
 //! THREADS [REPS]`; `STEPS` sets the steps per repetition (default 2e6 / N).
 use spherojam_backends::BackendKind;
 use spherojam_workloads::{Packing, bench_simulation};
@@ -19,15 +20,11 @@ fn main() {
     let steps =
         std::env::var("STEPS").map(|s| s.parse().expect("STEPS")).unwrap_or((2_000_000 / n).max(5));
     let mut sim = bench_simulation(Packing::Prolate, n, kind, threads);
-    for _ in 0..steps {
-        sim.step().expect("step");
-    }
+    sim.steps(steps as u64).expect("steps");
     let mut best = f64::INFINITY;
     for _ in 0..reps {
         let t = Instant::now();
-        for _ in 0..steps {
-            sim.step().expect("step");
-        }
+        sim.steps(steps as u64).expect("steps");
         best = best.min(t.elapsed().as_secs_f64() / (steps * n) as f64);
     }
     println!("{} N={n} threads={threads} best {:.4e} particle-steps/s", a[2], 1.0 / best);

@@ -529,6 +529,13 @@ impl Simulation {
         self.on_entry(Simulation::step_here)
     }
 
+    /// `k` steps, as `k` calls of [`Simulation::step`], on one visit of the backend's
+    /// [`crate::executor::Executor::entry`]: a caller outside the pool sleeps and wakes once,
+    /// not once per step. Stops at the first error.
+    pub fn steps(&mut self, k: u64) -> Result<(), SimError> {
+        self.on_entry(|s| (0..k).try_for_each(|_| s.step_here()))
+    }
+
     /// Runs `f` on this simulation where its steps run: on the backend's
     /// [`crate::executor::Executor::entry`] if it has one (a thread of its pool), else here. For timing
     /// force evaluations as the steps see them.
@@ -773,12 +780,20 @@ impl Simulation {
         every: u64,
         mut observer: impl FnMut(&Sample),
     ) -> Result<(), SimError> {
-        for _ in 0..steps {
-            if every > 0 && self.step.is_multiple_of(every) {
-                let s = self.sample();
-                observer(&s);
-            }
-            self.step()?;
+        let mut left = steps;
+        while left > 0 {
+            let k = match every {
+                0 => left,
+                _ => {
+                    if self.step.is_multiple_of(every) {
+                        let s = self.sample();
+                        observer(&s);
+                    }
+                    (every - self.step % every).min(left)
+                }
+            };
+            self.steps(k)?;
+            left -= k;
         }
         Ok(())
     }

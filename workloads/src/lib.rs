@@ -203,9 +203,7 @@ fn preshear(mut sys: System, mut state: State) -> (State, f64) {
     )
     .expect("preshear");
     let steps = (1.0 / (1e-2 * DEFAULT_DT)).round() as u64;
-    for _ in 0..steps {
-        sim.step().expect("preshear step");
-    }
+    sim.steps(steps).expect("preshear steps");
     sim.stop_shear();
     // Back on the affine flow of the benchmark rate, then let it adapt.
     for i in 0..sim.state.len() {
@@ -213,9 +211,7 @@ fn preshear(mut sys: System, mut state: State) -> (State, f64) {
         sim.state.omega[i].z -= 0.5 * BENCH_RATE;
     }
     sim.set_shear_rate(BENCH_RATE);
-    for _ in 0..400 {
-        sim.step().expect("adapt step");
-    }
+    sim.steps(400).expect("adapt steps");
     (sim.state.clone(), sim.sys.boxx.strain())
 }
 

@@ -153,14 +153,14 @@ pub fn run(a: &BenchArgs) -> Result<(), CliError> {
             } else {
                 bench_simulation(packing, n, kind, a.threads)
             };
-            for _ in 0..3 {
-                sim.step().map_err(|e| CliError::Input(e.to_string()))?;
-            }
+            // Steps in batches, as a run takes them between samples.
+            let batch = (1_000_000 / n as u64).clamp(1, 100);
+            sim.steps(3).map_err(|e| CliError::Input(e.to_string()))?;
             let (start, builds) = (Instant::now(), sim.list.builds());
             let mut steps = 0u64;
             while start.elapsed().as_secs_f64() < a.seconds || steps < 5 {
-                sim.step().map_err(|e| CliError::Input(e.to_string()))?;
-                steps += 1;
+                sim.steps(batch).map_err(|e| CliError::Input(e.to_string()))?;
+                steps += batch;
             }
             let rate = (steps as f64 * n as f64) / start.elapsed().as_secs_f64();
             let rebuilds = 1000.0 * (sim.list.builds() - builds) as f64 / steps as f64;

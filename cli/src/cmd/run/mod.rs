@@ -31,6 +31,11 @@ use meta::run_toml;
 pub use meta::{instruction_set, run_protocol};
 use outputs::{Outputs, Progress, werr};
 
+/// Most steps run in one batch ([`Simulation::steps`]): between batches the loop checks the
+/// wall-clock checkpoint interval, so this bounds how late a checkpoint can be (a few
+/// milliseconds at N = 16384).
+const MAX_BATCH: u64 = 100;
+
 /// The run's configuration, the file `--config` and `--resume` read.
 pub const RUN_TOML: &str = "run.toml";
 /// The snapshots (extended XYZ).
@@ -346,7 +351,16 @@ fn execute(
         if stop {
             break;
         }
-        sim.step().map_err(fail)?;
+        // The steps up to the next one this loop acts on, in one batch.
+        let until = |every: u64| if every > 0 { step + every - step % every } else { u64::MAX };
+        let mut next = until(c.sample_every).min(until(c.snapshot_every)).min(max_steps);
+        if let CheckpointEvery::Steps(k) = res.checkpoint {
+            next = next.min(until(k));
+        }
+        if relax && step < shear_steps {
+            next = next.min(shear_steps);
+        }
+        sim.steps(next.min(step + MAX_BATCH) - step).map_err(fail)?;
     }
     // The final state as the last frame (unless it was just written); the lengths without the
     // closing row and frame that a longer run would not have written here (an extension cuts
