@@ -153,7 +153,7 @@ impl ForceTotals {
     /// Adds one pair's contribution (the fixed summation order is the caller's); the virials
     /// are [`virial`] of its separation and forces. With [`Totals::Guard`] only the guard's
     /// fields.
-    #[inline]
+    #[inline(always)]
     pub fn add(&mut self, p: &PairForce, i: u32, j: u32, which: Totals) {
         if which == Totals::All {
             let r = Vec3L::from_vec3(&p.r);
@@ -206,7 +206,7 @@ impl BlockedTotals {
     }
 
     /// Adds the pair at list index `index` (increasing from call to call).
-    #[inline]
+    #[inline(always)]
     pub fn add(&mut self, index: usize, p: &PairForce, i: u32, j: u32) {
         let b = index / TOTALS_BLOCK;
         if b != self.current {
