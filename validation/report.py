@@ -3,6 +3,12 @@
 
 Usage: report.py MODE OUT_DIR. Exit status 1 if an engine check fails (comparisons with the
 seed are reported, pass or fail). Standard library only.
+
+Run on validation/out/MODE it also keeps what the report is computed from in
+validation/tables-MODE/ (the collected tables, fits and specs, the timings, and in
+derived.json what it read out of the run directories: the relaxation decays, the backends'
+summaries, the machine), which is committed; `report.py MODE validation/tables-MODE` then
+rebuilds the same report without the runs.
 """
 import csv
 import json
@@ -12,6 +18,22 @@ import sys
 
 mode, out = sys.argv[1], sys.argv[2]
 quick = mode == "quick"
+HERE = os.path.dirname(os.path.abspath(__file__))
+TABLES = os.path.join(HERE, f"tables-{mode}")
+rebuild = os.path.abspath(out) == os.path.abspath(TABLES)
+# What the report reads out of run directories, by key: computed here, or read back from the
+# committed tables when rebuilding.
+derived = {}
+if rebuild:
+    with open(os.path.join(TABLES, "derived.json")) as f:
+        derived = json.load(f)
+
+
+def derive(key, compute):
+    if key not in derived:
+        derived[key] = compute()
+    return derived[key]
+
 # (check, quantity, expected, measured, distance, passed, gating). A gating check tests the
 # engine against exact theory or an exact invariance (it fails the suite, and CI); the others
 # compare with the seed's numbers (validation/seed-figures.md) or the theory of the flow
@@ -225,7 +247,8 @@ def decay(run_dir):
 # dominate the rms, so the rms is reported but not thresholded).
 for r in rl if not quick else []:
     try:
-        dec, rms, r2 = decay(r["dir"])  # relative to the repository root, where run.sh runs this
+        # The run directory is relative to the repository root, where run.sh runs this.
+        dec, rms, r2 = derive(f"decay {r['dir']}", lambda: decay(r["dir"]))
     except OSError as e:
         add("6 relaxation", f"ln p linear at phi = {r['phi']}", ">= 2 decades, R^2 >= 0.98", f"unreadable: {e}", False)
         continue
@@ -250,9 +273,11 @@ if dense:
 
 # 8. Backend invariance.
 def summary(d):
-    with open(os.path.join(out, d, "summary.json")) as f:
-        s = json.load(f)["steady_state"]
-    return {q: s[q]["mean"] for q in ["p", "z"]} | {q + "_err": s[q]["error"] for q in ["p", "z"]}
+    def read():
+        with open(os.path.join(out, d, "summary.json")) as f:
+            s = json.load(f)["steady_state"]
+        return {q: s[q]["mean"] for q in ["p", "z"]} | {q + "_err": s[q]["error"] for q in ["p", "z"]}
+    return derive(f"summary {d}", read)
 
 
 try:
@@ -317,14 +342,15 @@ lines = [
     "",
     f"Run with `validation/run.sh{' --quick' if quick else ''}`; {len(rows)} checks, {len(failed)} failed "
     f"({len(failed_gating)} of the {sum(1 for r in rows if r[6])} engine checks, {len(failed) - len(failed_gating)} of the "
-    f"{sum(1 for r in rows if not r[6])} physics comparisons); total wall time {total:.0f} s ({total / 60:.0f} min) on {machine()}, {how}.",
+    f"{sum(1 for r in rows if not r[6])} physics comparisons); total wall time {total:.0f} s ({total / 60:.0f} min) on {derive('machine', machine)}, {how}.",
     "",
     f"Each comparison passes when the measured value lies within {K:g} combined standard errors of the expected one",
     "(the column `distance`); engine checks (`engine`) test exact theory or exact invariances and fail the suite;",
     "physics comparisons (`physics`: the seed's numbers, validation/seed-figures.md, or the exponents of the",
     "Bagnold and Newtonian regimes) are reported whether they pass or fail.",
     "Parameters of every run are in the sweep specs and run directories under "
-    f"`validation/out/{mode}/` (each run's `run.toml`).",
+    f"`validation/out/{mode}/` (each run's `run.toml`); the tables this report is computed from are committed in "
+    f"`validation/tables-{mode}/`, and `python3 validation/report.py {mode} validation/tables-{mode}` rebuilds it from them.",
     "",
     "| check | quantity | expected (source) | measured | distance | kind | result |",
     "| --- | --- | --- | --- | --- | --- | --- |",
@@ -364,10 +390,11 @@ for name, secs, cmd, commit in cmds:
     lines.append(f"| {name} | {secs:.1f} | {commit} | `{cmd}` |")
 lines += ["", "## Plots", ""]
 import shutil
-plots = os.path.join(os.path.dirname(os.path.abspath(__file__)), f"plots-{mode}")
+plots = os.path.join(HERE, f"plots-{mode}")
 os.makedirs(plots, exist_ok=True)
-for png in sorted(p for p in os.listdir(out) if p.endswith(".png")):
-    shutil.copy(os.path.join(out, png), os.path.join(plots, png))
+for png in sorted(p for p in os.listdir(plots if rebuild else out) if p.endswith(".png")):
+    if not rebuild:
+        shutil.copy(os.path.join(out, png), os.path.join(plots, png))
     lines.append(f"![{png}](plots-{mode}/{png})")
 if quick:
     lines += ["", "Quick mode uses shear rates 10-100 times higher and strains 5-10 times shorter than",
@@ -423,9 +450,20 @@ if not quick:
                      "section 1.1.3: it grows with it) and on the system size near phi_J, and our densest point (0.675) weighs most in the fit.")
     lines += ["", "The seed's phi_J and beta are read off figures ('~') without errors, so every distance above is in our",
               "errors only. Below phi = 0.62 the relaxation is gas-like (tau falls as phi grows), so the relaxation fit starts there."]
-report = os.path.join(os.path.dirname(out.rstrip("/")), "..", f"report{'-quick' if quick else ''}.md")
-with open(os.path.normpath(report), "w") as f:
+report = os.path.join(HERE, f"report{'-quick' if quick else ''}.md")
+with open(report, "w") as f:
     f.write("\n".join(lines) + "\n")
+if not rebuild:
+    # The small files the report is computed from (no run directories), for a rebuild.
+    os.makedirs(TABLES, exist_ok=True)
+    for name in os.listdir(TABLES):
+        os.remove(os.path.join(TABLES, name))
+    for name in sorted(os.listdir(out)):
+        if os.path.isfile(os.path.join(out, name)) and name.endswith((".csv", ".json", ".failed", ".toml", ".tsv")):
+            shutil.copy(os.path.join(out, name), os.path.join(TABLES, name))
+    with open(os.path.join(TABLES, "derived.json"), "w") as f:
+        json.dump(derived, f, indent=1, sort_keys=True)
+        f.write("\n")
 print("\n".join(lines[:11 + len(rows)]))
 print(f"wrote {os.path.normpath(report)}")
 sys.exit(1 if failed_gating else 0)
