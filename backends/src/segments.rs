@@ -145,8 +145,7 @@ impl Segments {
         let mut records = 0;
         for s in 0..count {
             self.record_start.push(records);
-            for k in cuts[s]..cuts[s + 1] {
-                let e = &pairs[k];
+            for (k, e) in pairs.iter().enumerate().take(cuts[s + 1]).skip(cuts[s]) {
                 for (r, p) in [e.i, e.j].into_iter().enumerate() {
                     if later(k, p) {
                         self.start[index[p as usize] as usize + 1] += 1;
