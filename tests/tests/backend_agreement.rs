@@ -264,3 +264,63 @@ fn a_sampling_schedule_changes_no_trajectory_and_no_scheduled_sample() {
         }
     }
 }
+
+/// Contract of `Simulation::steps`: a batch of `k` steps (on one visit of the pool, each
+/// velocity-Verlet step's second half kick sharing its loop with the next step's first half)
+/// gives the bits of `k` calls of `step`: the whole state, the list (its builds and every
+/// pair's warm start) and the forces, for serial, rayon and rayon-simd (N = 1024: parallel
+/// loops from 2 threads), inertial CD and RD and overdamped RD, across list rebuilds inside a
+/// batch and a sampling schedule that switches the totals.
+#[test]
+fn batched_steps_are_bit_identical_to_single_steps() {
+    let n = 2 * spherojam_backends::rayon_backend::PARALLEL_MIN_PARTICLES;
+    let cases = [
+        (Dynamics::Inertial, Dissipation::Contact),
+        (Dynamics::Inertial, Dissipation::Reservoir),
+        (Dynamics::Overdamped, Dissipation::Reservoir),
+    ];
+    for (dynamics, dissipation) in cases {
+        for (kind, threads) in
+            [(BackendKind::Serial, 1), (BackendKind::Rayon, 3), (BackendKind::RayonSimd, 2)]
+        {
+            let run = |batches: &[u64]| {
+                let model = Model { dissipation, ..Model::default() };
+                let (sys, state) =
+                    sheared_mixture(&Mixture::new(n, 0.66, 1.3), model, 1e-2, 5).unwrap();
+                let mut sim = Simulation::new(
+                    sys,
+                    state,
+                    NeighborList::new(DEFAULT_SKIN),
+                    kind.make(threads),
+                    DEFAULT_DT,
+                    dynamics,
+                )
+                .unwrap();
+                sim.set_sampling(7, 60);
+                for &k in batches {
+                    sim.steps(k).unwrap();
+                }
+                let (f, t) = sim.forces();
+                let forces = (bits(&f.force), bits(&f.torque), t.energy.to_bits());
+                let pairs: Vec<(u32, u32, u64, u64)> = sim
+                    .list
+                    .pairs()
+                    .iter()
+                    .map(|e| (e.i, e.j, e.lambda.to_bits(), e.mu.to_bits()))
+                    .collect();
+                (sim.step, sim.state.hash(), sim.list.builds(), pairs, forces)
+            };
+            let single = run(&[1; 60]);
+            let what = format!("{} x{threads}, {dynamics:?} {dissipation:?}", kind.name());
+            assert!(single.2 >= 3, "{what}: only {} list builds", single.2);
+            for batches in [&[60][..], &[7, 25, 1, 27]] {
+                let batched = run(batches);
+                assert_eq!(batched.0, single.0, "{what}: steps");
+                assert_eq!(batched.1, single.1, "{what}, {batches:?}: state differs");
+                assert_eq!(batched.2, single.2, "{what}, {batches:?}: list builds differ");
+                assert!(batched.3 == single.3, "{what}, {batches:?}: list state differs");
+                assert!(batched.4 == single.4, "{what}, {batches:?}: forces differ");
+            }
+        }
+    }
+}
