@@ -1,11 +1,15 @@
-//! The table of run parameters: for each TOML key of [`RunConfig`] its section, unit, valid
-//! range and doc. The defaults are those of `RunConfig::default()` (the one place a default is
-//! written); from the two come the help of the `shear`/`relax` flags ([`document`]), the
-//! range checks and their messages ([`check`], [`range_err`]), the conflicts of `--resume`,
-//! and `spherojam config --print-default` ([`default_toml`]). A flag is the key with dashes.
+//! The table of run parameters, the one place each is declared: the macro `run_parameters` makes
+//! from each row the field of [`RunConfig`] (a TOML key of `run.toml`, with its default and
+//! serde rule), the flag of `shear` and `relax` in [`RunArgs`] (where the row has one: the key
+//! with dashes) and the entry of [`PARAMS`] (section, unit, valid range, doc). From these come
+//! the help of the flags ([`document`]), the range checks and their messages ([`check`],
+//! [`range_err`]), the conflicts of `--resume`, and `spherojam config --print-default`
+//! ([`default_toml`]).
 
-use crate::config::RunConfig;
 use crate::error::CliError;
+use serde::{Deserialize, Serialize};
+use spherojam_core::{DEFAULT_DT, DEFAULT_SKIN};
+use std::path::PathBuf;
 
 /// The values a parameter may take.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -101,19 +105,9 @@ pub struct Param {
     pub shown: Shown,
 }
 
-const fn p(key: &'static str, section: &'static str, unit: &'static str, range: Range) -> Param {
-    Param { key, section, unit, range, doc: "", unset: "", flag: true, shown: Shown::Default }
-}
-
 impl Param {
-    const fn doc(self, doc: &'static str) -> Self {
-        Param { doc, ..self }
-    }
     const fn unset(self, unset: &'static str, shown: Shown) -> Self {
         Param { unset, shown, ..self }
-    }
-    const fn toml_only(self) -> Self {
-        Param { flag: false, ..self }
     }
 }
 
@@ -131,92 +125,229 @@ const DRIVE: &str = "drive and integration";
 const OUTPUT: &str = "outputs";
 const EXEC: &str = "execution";
 const RELAX: &str = "relax only";
+/// The sections of the printed default configuration, in order.
+const SECTIONS: [&str; 7] = [RUN, SYSTEM, MODEL, DRIVE, OUTPUT, EXEC, RELAX];
 
-/// Every key of [`RunConfig`], in the order of the printed default configuration.
-pub const PARAMS: &[Param] = &[
-    p("protocol", RUN, "", Range::Choice(&["shear", "relax"]))
-        .doc("the command this configuration is for (every run.toml has it)")
-        .unset("either", Shown::Example("\"shear\""))
-        .toml_only(),
-    p("n", SYSTEM, "", Range::Int(2, MAX_PARTICLES as u64))
-        .doc("number of particles (50:50 small/big by default)"),
-    p("phi", SYSTEM, "", Range::Open(0.0, 1.0)).doc("packing fraction sum V_i / V"),
-    p("phi_convention", SYSTEM, "", Range::Choice(&["volume", "seed"]))
-        .doc("how phi is read: volume (the true sum V_i / V) or seed (the seed report's: oblates true phi / alpha)")
-        .unset("volume", Shown::Example("\"seed\"")),
-    p("alpha", SYSTEM, "", Range::Closed(0.1, 10.0))
-        .doc("aspect ratio a/b of both species (> 1 prolate, < 1 oblate)"),
-    p("axes", SYSTEM, "", Range::Choice(&["volume", "long"]))
-        .doc("semi-axes from alpha: volume (the volume of the sphere of radius R) or long (the long semi-axis is R, small mass 1)")
-        .unset("volume", Shown::Example("\"long\"")),
-    p("size_ratio", SYSTEM, "", Range::AtLeast(1.0)).doc("nominal radius big/small; small R = 0.5"),
-    p("big_fraction", SYSTEM, "", Range::Closed(0.0, 1.0)).doc("fraction of big particles"),
-    p("density", SYSTEM, "m/d^3", Range::Positive)
-        .doc("mass per volume")
-        .unset("small mass 1", Shown::Example("1.909859"))
-        .toml_only(),
-    p("small_axes", SYSTEM, "d", Range::Form("three semi-axes > 0"))
-        .doc("explicit semi-axes [a, b, c] (body x, y, z) of the small species; overrides alpha")
-        .unset("from alpha", Shown::Example("[0.6, 0.45, 0.45]"))
-        .toml_only(),
-    p("big_axes", SYSTEM, "d", Range::Form("three semi-axes > 0"))
-        .doc("explicit semi-axes of the big species (give both or neither)")
-        .unset("from alpha", Shown::Example("[0.84, 0.63, 0.63]"))
-        .toml_only(),
-    p("ke", MODEL, "k_e", Range::Positive).doc("elastic constant k_e"),
-    p("kd", MODEL, "m/t0", Range::NonNegative).doc("dissipation constant k_d"),
-    p("dissipation", MODEL, "", Range::Choice(&["cd", "rd"]))
-        .doc("cd (contact, with rotation) or rd (reservoir)"),
-    p("dynamics", MODEL, "", Range::Choice(&["inertial", "overdamped"]))
-        .doc("inertial or overdamped (rd only)"),
-    p("shear_rate", DRIVE, "1/t0", Range::NonNegative).doc("shear rate gamma_dot (> 0 for relax)"),
-    p("strain", DRIVE, "", Range::NonNegative)
-        .doc("strain to shear to (or give steps instead, not both)")
-        .unset("0.2", Shown::Active("0.2")),
-    p("steps", DRIVE, "", Range::Int(0, MAX_STEPS as u64))
-        .doc("steps to shear for, instead of strain")
-        .unset("none", Shown::Example("4000")),
-    p("dt", DRIVE, "t0", Range::Positive)
-        .doc("time step, below the stability bound for k_e, k_d and the masses"),
-    p("skin", DRIVE, "d", Range::OpenClosed(0.0, 2.0)).doc("neighbour-list skin").toml_only(),
-    p("seed", DRIVE, "", Range::Form("an integer >= 0"))
-        .doc("seed of the random initial configuration"),
-    p("init", DRIVE, "", Range::Form("a file or a finished run directory"))
-        .doc("start from this state: extended XYZ (spherojam, OVITO, ASE), GSD, checkpoint or run directory; n, phi, box and strain come from it")
-        .unset("a random state", Shown::Example("\"start.xyz\"")),
-    p("init_phi", DRIVE, "", Range::Open(0.0, 1.0))
-        .doc("with init: compress or expand the state affinely to this packing fraction first")
-        .unset("none", Shown::Example("0.64")),
-    p("out", OUTPUT, "", Range::Form("a directory path"))
-        .doc("run directory (never overwritten without --force)"),
-    p("transient", OUTPUT, "", Range::NonNegative)
-        .doc("strain skipped at the start of summary.json, below the sheared strain")
-        .unset("a fifth of the sheared strain", Shown::Example("0.04")),
-    p("sample_every", OUTPUT, "steps", Range::Int(1, u64::MAX)).doc("steps between rows of timeseries.csv"),
-    p("snapshot_every", OUTPUT, "steps", Range::Int(0, u64::MAX))
-        .doc("steps between frames of snapshots.xyz (0: final state only)"),
-    p("gsd", OUTPUT, "", Range::Choice(&["true", "false"]))
-        .doc("also write the frames as trajectory.gsd (HOOMD-blue's schema: HOOMD, gsd, freud, OVITO)")
-        .unset("false", Shown::Example("true")),
-    p("per_particle", OUTPUT, "", Range::Choice(&["true", "false"]))
-        .doc("at snapshot times also write per-particle forces, torques, virials and contacts.csv")
-        .unset("false", Shown::Example("true")),
-    p(
-        "checkpoint_every",
-        OUTPUT,
-        "",
-        Range::Form("a strain > 0 (e.g. 0.05) or a wall-clock time (90s, 10m, 2h)"),
-    )
-    .doc("checkpoint interval"),
-    p("backend", EXEC, "", Range::Form("serial, rayon, simd, rayon-simd or auto"))
-        .doc("force backend (auto times each on this run's state and keeps the fastest)"),
-    p("threads", EXEC, "", Range::Int(0, 4096)).doc("threads, 0 for all cores"),
-    p("relax_p_stop", RELAX, "k_e/d^3", Range::Positive).doc("stop when p falls below this"),
-    p("relax_time_max", RELAX, "t0", Range::Positive).doc("or after this much time without drive"),
-    p("fit_p_min", RELAX, "k_e/d^3", Range::Positive)
-        .doc("lower end of the fit window of ln p(t), below fit_p_max"),
-    p("fit_p_max", RELAX, "k_e/d^3", Range::Positive).doc("upper end of the fit window of ln p(t)"),
-];
+/// Whether a row of [`run_parameters!`] has a flag.
+macro_rules! has_flag {
+    () => {
+        false
+    };
+    ($t:ty) => {
+        true
+    };
+}
+
+/// Declares the run parameters, one row each, in the order of `run.toml`:
+/// `key: Type = default, [serde attributes of the RunConfig field], flag [FlagType; clap
+/// attributes] (or `flag []`: a TOML key only), section, unit, range, "doc", [more of the
+/// Param builder]`.
+macro_rules! run_parameters {
+    ($(
+        $key:ident : $ty:ty = $default:expr, [$(#[$cattr:meta])*],
+        flag [$($fty:ty ; $($aattr:meta),*)?],
+        $section:expr, $unit:expr, $range:expr, $doc:literal, [$($more:tt)*];
+    )*) => {
+        /// The complete configuration of a run (as written to `run.toml`); each field's doc is
+        /// its row of [`PARAMS`] (units, ranges and defaults there).
+        #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+        #[serde(deny_unknown_fields, default)]
+        pub struct RunConfig {
+            $( #[doc = $doc] $(#[$cattr])* pub $key: $ty, )*
+        }
+
+        impl Default for RunConfig {
+            fn default() -> Self {
+                RunConfig { $( $key: $default, )* }
+            }
+        }
+
+        /// Flags shared by `shear` and `relax` (each overrides the TOML file), the keys with
+        /// dashes; their help and the conflicts of `--resume` come from [`PARAMS`]
+        /// ([`document`]). Serialised, the flags given are a TOML table over the file.
+        #[derive(Debug, Default, clap::Args, Serialize)]
+        #[allow(missing_docs)]
+        pub struct RunArgs {
+            /// TOML file with any of the parameters below (keys with underscores).
+            #[arg(long)]
+            #[serde(skip)]
+            pub config: Option<PathBuf>,
+            /// Continue the run in DIR from its last checkpoint, with the configuration of
+            /// DIR/run.toml (only --quiet may be given besides, and --strain X, with
+            /// --transient, to extend a shear run to the larger strain X, as if it had been
+            /// run there directly).
+            #[arg(long, value_name = "DIR")]
+            #[serde(skip)]
+            pub resume: Option<PathBuf>,
+            /// Replace an existing run directory.
+            #[arg(long)]
+            #[serde(skip)]
+            pub force: bool,
+            /// No progress output.
+            #[arg(long)]
+            #[serde(skip)]
+            pub quiet: bool,
+            $( $(
+                #[arg(long $(, $aattr)*)]
+                #[serde(skip_serializing_if = "Given::absent")]
+                pub $key: $fty,
+            )? )*
+        }
+
+        /// Every key of [`RunConfig`], in its order.
+        pub const PARAMS: &[Param] = &[
+            $( Param {
+                key: stringify!($key),
+                section: $section,
+                unit: $unit,
+                range: $range,
+                doc: $doc,
+                unset: "",
+                flag: has_flag!($($fty)?),
+                shown: Shown::Default,
+            } $($more)*, )*
+        ];
+    };
+}
+
+/// Whether a flag was left out (the flags given serialise to the keys that override the file).
+trait Given {
+    fn absent(&self) -> bool;
+}
+
+impl<T> Given for Option<T> {
+    fn absent(&self) -> bool {
+        self.is_none()
+    }
+}
+
+impl Given for bool {
+    fn absent(&self) -> bool {
+        !*self
+    }
+}
+
+fn is_volume(s: &str) -> bool {
+    s == "volume"
+}
+
+run_parameters! {
+    protocol: Option<String> = None, [#[serde(skip_serializing_if = "Option::is_none")]], flag [],
+        RUN, "", Range::Choice(&["shear", "relax"]),
+        "the command this configuration is for (every run.toml has it)",
+        [.unset("either", Shown::Example("\"shear\""))];
+    n: usize = 1024, [], flag [Option<usize>;],
+        SYSTEM, "", Range::Int(2, MAX_PARTICLES as u64),
+        "number of particles (50:50 small/big by default)", [];
+    phi: f64 = 0.65, [], flag [Option<f64>;],
+        SYSTEM, "", Range::Open(0.0, 1.0), "packing fraction sum V_i / V", [];
+    phi_convention: String = "volume".into(), [#[serde(skip_serializing_if = "is_volume")]],
+        flag [Option<String>;],
+        SYSTEM, "", Range::Choice(&["volume", "seed"]),
+        "how phi is read: volume (the true sum V_i / V) or seed (the seed report's: oblates true phi / alpha)",
+        [.unset("volume", Shown::Example("\"seed\""))];
+    alpha: f64 = 1.3, [], flag [Option<f64>;],
+        SYSTEM, "", Range::Closed(0.1, 10.0),
+        "aspect ratio a/b of both species (> 1 prolate, < 1 oblate)", [];
+    axes: String = "volume".into(), [#[serde(skip_serializing_if = "is_volume")]],
+        flag [Option<String>;],
+        SYSTEM, "", Range::Choice(&["volume", "long"]),
+        "semi-axes from alpha: volume (the volume of the sphere of radius R) or long (the long semi-axis is R, small mass 1)",
+        [.unset("volume", Shown::Example("\"long\""))];
+    size_ratio: f64 = 1.4, [], flag [Option<f64>;],
+        SYSTEM, "", Range::AtLeast(1.0), "nominal radius big/small; small R = 0.5", [];
+    big_fraction: f64 = 0.5, [], flag [Option<f64>;],
+        SYSTEM, "", Range::Closed(0.0, 1.0), "fraction of big particles", [];
+    density: Option<f64> = None, [#[serde(skip_serializing_if = "Option::is_none")]], flag [],
+        SYSTEM, "m/d^3", Range::Positive, "mass per volume",
+        [.unset("small mass 1", Shown::Example("1.909859"))];
+    small_axes: Option<[f64; 3]> = None, [#[serde(skip_serializing_if = "Option::is_none")]],
+        flag [],
+        SYSTEM, "d", Range::Form("three semi-axes > 0"),
+        "explicit semi-axes [a, b, c] (body x, y, z) of the small species; overrides alpha",
+        [.unset("from alpha", Shown::Example("[0.6, 0.45, 0.45]"))];
+    big_axes: Option<[f64; 3]> = None, [#[serde(skip_serializing_if = "Option::is_none")]],
+        flag [],
+        SYSTEM, "d", Range::Form("three semi-axes > 0"),
+        "explicit semi-axes of the big species (give both or neither)",
+        [.unset("from alpha", Shown::Example("[0.84, 0.63, 0.63]"))];
+    ke: f64 = 1.0, [], flag [Option<f64>;],
+        MODEL, "k_e", Range::Positive, "elastic constant k_e", [];
+    kd: f64 = 0.5, [], flag [Option<f64>;],
+        MODEL, "m/t0", Range::NonNegative, "dissipation constant k_d", [];
+    dissipation: String = "cd".into(), [], flag [Option<String>;],
+        MODEL, "", Range::Choice(&["cd", "rd"]),
+        "cd (contact, with rotation) or rd (reservoir)", [];
+    dynamics: String = "inertial".into(), [], flag [Option<String>;],
+        MODEL, "", Range::Choice(&["inertial", "overdamped"]),
+        "inertial or overdamped (rd only)", [];
+    shear_rate: f64 = 1e-4, [], flag [Option<f64>;],
+        DRIVE, "1/t0", Range::NonNegative, "shear rate gamma_dot (> 0 for relax)", [];
+    strain: Option<f64> = None, [#[serde(skip_serializing_if = "Option::is_none")]],
+        flag [Option<f64>;],
+        DRIVE, "", Range::NonNegative, "strain to shear to (or give steps instead, not both)",
+        [.unset("0.2", Shown::Active("0.2"))];
+    steps: Option<u64> = None, [#[serde(skip_serializing_if = "Option::is_none")]],
+        flag [Option<u64>;],
+        DRIVE, "", Range::Int(0, MAX_STEPS as u64), "steps to shear for, instead of strain",
+        [.unset("none", Shown::Example("4000"))];
+    dt: f64 = DEFAULT_DT, [], flag [Option<f64>;],
+        DRIVE, "t0", Range::Positive,
+        "time step, below the stability bound for k_e, k_d and the masses", [];
+    transient: Option<f64> = None, [#[serde(skip_serializing_if = "Option::is_none")]],
+        flag [Option<f64>;],
+        OUTPUT, "", Range::NonNegative,
+        "strain skipped at the start of summary.json, below the sheared strain",
+        [.unset("a fifth of the sheared strain", Shown::Example("0.04"))];
+    sample_every: u64 = 100, [], flag [Option<u64>;],
+        OUTPUT, "steps", Range::Int(1, u64::MAX), "steps between rows of timeseries.csv", [];
+    snapshot_every: u64 = 0, [], flag [Option<u64>;],
+        OUTPUT, "steps", Range::Int(0, u64::MAX),
+        "steps between frames of snapshots.xyz (0: final state only)", [];
+    gsd: bool = false, [#[serde(skip_serializing_if = "std::ops::Not::not")]], flag [bool;],
+        OUTPUT, "", Range::Choice(&["true", "false"]),
+        "also write the frames as trajectory.gsd (HOOMD-blue's schema: HOOMD, gsd, freud, OVITO)",
+        [.unset("false", Shown::Example("true"))];
+    per_particle: bool = false, [#[serde(skip_serializing_if = "std::ops::Not::not")]],
+        flag [bool;],
+        OUTPUT, "", Range::Choice(&["true", "false"]),
+        "at snapshot times also write per-particle forces, torques, virials and contacts.csv",
+        [.unset("false", Shown::Example("true"))];
+    checkpoint_every: String = "10m".into(), [], flag [Option<String>;],
+        OUTPUT, "", Range::Form("a strain > 0 (e.g. 0.05) or a wall-clock time (90s, 10m, 2h)"),
+        "checkpoint interval", [];
+    seed: u64 = 1, [], flag [Option<u64>;],
+        DRIVE, "", Range::Form("an integer >= 0"), "seed of the random initial configuration", [];
+    init: Option<String> = None, [#[serde(skip_serializing_if = "Option::is_none")]],
+        flag [Option<PathBuf>; value_name = "FILE"],
+        DRIVE, "", Range::Form("a file or a finished run directory"),
+        "start from this state: extended XYZ (spherojam, OVITO, ASE), GSD, checkpoint or run directory; n, phi, box and strain come from it",
+        [.unset("a random state", Shown::Example("\"start.xyz\""))];
+    init_phi: Option<f64> = None, [#[serde(skip_serializing_if = "Option::is_none")]],
+        flag [Option<f64>; value_name = "PHI"],
+        DRIVE, "", Range::Open(0.0, 1.0),
+        "with init: compress or expand the state affinely to this packing fraction first",
+        [.unset("none", Shown::Example("0.64"))];
+    backend: String = "auto".into(), [], flag [Option<String>;],
+        EXEC, "", Range::Form("serial, rayon, simd, rayon-simd or auto"),
+        "force backend (auto times each on this run's state and keeps the fastest)", [];
+    threads: usize = 0, [], flag [Option<usize>;],
+        EXEC, "", Range::Int(0, 4096), "threads, 0 for all cores", [];
+    skin: f64 = DEFAULT_SKIN, [], flag [],
+        DRIVE, "d", Range::OpenClosed(0.0, 2.0), "neighbour-list skin", [];
+    out: String = "spherojam-run".into(), [], flag [Option<PathBuf>;],
+        OUTPUT, "", Range::Form("a directory path"),
+        "run directory (never overwritten without --force)", [];
+    relax_p_stop: f64 = 1e-9, [], flag [Option<f64>;],
+        RELAX, "k_e/d^3", Range::Positive, "stop when p falls below this", [];
+    relax_time_max: f64 = 1e5, [], flag [Option<f64>;],
+        RELAX, "t0", Range::Positive, "or after this much time without drive", [];
+    fit_p_min: f64 = 1e-8, [], flag [Option<f64>;],
+        RELAX, "k_e/d^3", Range::Positive,
+        "lower end of the fit window of ln p(t), below fit_p_max", [];
+    fit_p_max: f64 = 1e-4, [], flag [Option<f64>;],
+        RELAX, "k_e/d^3", Range::Positive, "upper end of the fit window of ln p(t)", [];
+}
 
 /// The parameter of TOML key `key`.
 pub fn param(key: &str) -> &'static Param {
@@ -305,7 +436,7 @@ pub fn default_toml() -> String {
          # masses in small-particle masses m, energies in k_e, time in t0 = sqrt(m d^2 / k_e).\n",
     );
     let mut section = "";
-    for p in PARAMS {
+    for p in SECTIONS.iter().flat_map(|&s| PARAMS.iter().filter(move |p| p.section == s)) {
         if p.section != section {
             section = p.section;
             out += &format!("\n# --- {section} ---\n");

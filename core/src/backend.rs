@@ -8,7 +8,7 @@ pub use crate::force::{
     BlockedTotals, EllipsoidFrames, Frames, PairForce, SpheroidFrames, TOTALS_BLOCK,
     add_reservoir_drag, pair_contact, pair_force, reservoir_drag, serial_pairs,
 };
-pub use crate::neighbor::CellGrid;
+pub use crate::neighbor::{CellGrid, merge_largest};
 pub use crate::pipeline::{Pipeline, PipelineStats, STAGES};
 
 /// The lane abstraction of the pair kernel (`Lane`: `f64` or a SIMD vector).
