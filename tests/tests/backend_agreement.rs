@@ -94,6 +94,21 @@ fn rayon_forces_are_bit_identical_for_every_thread_count() {
     }
 }
 
+/// A random alpha = 1.3 mixture at phi = 0.66 sheared at `rate`, on `kind` with `threads`.
+fn mixture_simulation(
+    n: usize,
+    model: Model,
+    rate: f64,
+    seed: u64,
+    kind: BackendKind,
+    threads: usize,
+    dynamics: Dynamics,
+) -> Simulation {
+    let (sys, state) = sheared_mixture(&Mixture::new(n, 0.66, 1.3), model, rate, seed).unwrap();
+    let list = NeighborList::new(DEFAULT_SKIN);
+    Simulation::new(sys, state, list, kind.make(threads), DEFAULT_DT, dynamics).unwrap()
+}
+
 /// The state hash after `steps` steps of `n` particles, and the list builds it took
 /// (overdamped dynamics with reservoir dissipation, inertial with the default CD).
 fn hash_after(
@@ -107,16 +122,7 @@ fn hash_after(
         Dynamics::Inertial => Model::default(),
         Dynamics::Overdamped => Model { dissipation: Dissipation::Reservoir, ..Model::default() },
     };
-    let (sys, state) = sheared_mixture(&Mixture::new(n, 0.66, 1.3), model, 1e-3, 11).unwrap();
-    let mut sim = Simulation::new(
-        sys,
-        state,
-        NeighborList::new(DEFAULT_SKIN),
-        kind.make(threads),
-        DEFAULT_DT,
-        dynamics,
-    )
-    .unwrap();
+    let mut sim = mixture_simulation(n, model, 1e-3, 11, kind, threads, dynamics);
     for _ in 0..steps {
         sim.step().unwrap();
     }
@@ -285,17 +291,7 @@ fn batched_steps_are_bit_identical_to_single_steps() {
         {
             let run = |batches: &[u64]| {
                 let model = Model { dissipation, ..Model::default() };
-                let (sys, state) =
-                    sheared_mixture(&Mixture::new(n, 0.66, 1.3), model, 1e-2, 5).unwrap();
-                let mut sim = Simulation::new(
-                    sys,
-                    state,
-                    NeighborList::new(DEFAULT_SKIN),
-                    kind.make(threads),
-                    DEFAULT_DT,
-                    dynamics,
-                )
-                .unwrap();
+                let mut sim = mixture_simulation(n, model, 1e-2, 5, kind, threads, dynamics);
                 sim.set_sampling(7, 60);
                 for &k in batches {
                     sim.steps(k).unwrap();
