@@ -627,7 +627,6 @@ impl Simulation {
         if fuse {
             self.sys.boxx.set_strain(self.strain_at(self.step + 2));
         }
-        self.bad = None;
         let top = self.verlet_loop(if fuse { Halves::Both } else { Halves::Second });
         if fuse {
             self.primed = Some(top);

@@ -43,10 +43,16 @@ def groups(rs):
 def main():
     d = sys.argv[1]
     out = []
-    band = [r for f in ("prolate.csv", "prolate-1.1-1.2.csv") if os.path.exists(os.path.join(d, f))
-            for r in rows(os.path.join(d, f))]
-    if band:
-        out += ["### Spheres and prolates against the seed's band (1.0 <= alpha <= 1.3)", "",
+    def present(files):
+        return [r for f in files if os.path.exists(os.path.join(d, f)) for r in rows(os.path.join(d, f))]
+
+    for title, band in (("Spheres and prolates against the seed's band (1.0 <= alpha <= 1.3)",
+                         present(("prolate.csv", "prolate-1.1-1.2.csv"))),
+                        ("Spheres and prolates with the big particle's mass 1 (`mass-big1.toml`, dt = 0.03) against the seed's band",
+                         present(("mass-big1.csv",)))):
+        if not band:
+            continue
+        out += [f"### {title}", "",
                 "| alpha | phi | z (this engine) | seed band | distance |", "| --- | --- | --- | --- | --- |"]
         for (a, phi), rs in sorted(groups(band).items()):
             m, e, n = z_over_seeds(rs)
@@ -88,12 +94,13 @@ def main():
     # Eight seeds at the seed's rate: B_p at 0.52 and eta_p at 0.60 per convention.
     sets = [("volume axes", ["bagnold-volume.csv", "seeds-volume.csv"]),
             ("long axes, small mass 1/alpha^2", ["bagnold-long.csv", "seeds-long.csv"]),
-            ("long axes, small mass 1", ["long-mass1.csv"])]
+            ("long axes, small mass 1", ["long-mass1.csv"]),
+            ("volume axes, big mass 1 (small 1/1.4^3), dt = 0.03", ["mass-big1.csv"])]
     ref = {"B_p": (12.5, 1.5), "eta_p": (1.025, 0.065)}
     lines = []
     for label, files in sets:
         rs = [r for f in files if os.path.exists(os.path.join(d, f)) for r in rows(os.path.join(d, f))
-              if abs(r["shear_rate"] - 5e-5) < 1e-12]
+              if abs(r["shear_rate"] - 5e-5) < 1e-12 and abs(r["alpha"] - 1.3) < 1e-9]
         for phi, q in ((0.52, "B_p"), (0.60, "eta_p")):
             v = sorted(r[q] for r in rs if abs(r["phi"] - phi) < 1e-9)
             if len(v) < 2:
