@@ -258,7 +258,8 @@ run_parameters! {
         SYSTEM, "", Range::AtLeast(1.0), "nominal radius big/small; small R = 0.5", [];
     big_fraction: f64 = 0.5, [], flag [Option<f64>;],
         SYSTEM, "", Range::Closed(0.0, 1.0), "fraction of big particles", [];
-    density: Option<f64> = None, [#[serde(skip_serializing_if = "Option::is_none")]], flag [],
+    density: Option<f64> = None, [#[serde(skip_serializing_if = "Option::is_none")]],
+        flag [Option<f64>;],
         SYSTEM, "m/d^3", Range::Positive, "mass per volume",
         [.unset("small mass 1", Shown::Example("1.909859"))];
     small_axes: Option<[f64; 3]> = None, [#[serde(skip_serializing_if = "Option::is_none")]],
