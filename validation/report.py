@@ -367,8 +367,10 @@ LEARNED = {
     "tau fit phi_J": "the fitted divergence lies below the seed's graphical 0.705: our runs are smaller (N = 256 quick, "
     "1024 full, against 16384) and each density has one realisation, whose tau scatters by 1.6x between seeds.",
     "tau fit beta": "see phi_J: with phi_J lower, beta comes out lower.",
-    "z at phi": "the engine's contact onset sits lower in phi than the seed's band (validation/conventions/README.md).",
-    "B_p at phi": "B_p below the onset grows with z; with the onset lower it comes out above the seed's (measured about twice).",
+    "z at phi": "the engine's contact onset sits lower in phi than the seed's band at the seed's stated masses; with every mass "
+    "1.4^3 lighter it comes within about one error of the band from phi = 0.56 (validation/conventions/README.md).",
+    "B_p at phi": "at the seed's stated masses B_p is 2.5-3x the seed's; with every mass 1.4^3 lighter (the big particle's mass 1) "
+    "B_p(0.52) is 9.4 +- 1.3 against 12.5 +- 1.5, eight seeds (validation/conventions/README.md): an unstated unit of mass in the seed.",
     "p_el / p": "at the quick rates (up to 3e-3) p_el / p exceeds 1 by a few tenths of a percent (the dissipative "
     "pressure is negative); the last full run found p_el / p within 0.0002 of 1 at the seed's rates (1e-4 and below).",
     "collapse": "the collapse over one decade of rates does not pin phi_J for prolates (refits with other orders move it by 0.03).",
