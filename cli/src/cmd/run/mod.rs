@@ -300,6 +300,31 @@ fn execute(
             Outputs::create(dir, c)?
         }
     };
+    drive(res, dir, &mut sim, &mut out, &config_toml, quiet)?;
+    if !quiet {
+        eprintln!(
+            "spherojam: {} run finished at step {} (strain {:.4}); results in {}",
+            res.protocol.name(),
+            sim.step,
+            sim.sys.boxx.strain(),
+            dir.display()
+        );
+    }
+    Ok(())
+}
+
+/// The run loop from `sim`'s step to the end of the protocol: checkpoints, samples, snapshots
+/// and the stop of the drive at their steps, the steps between them in batches; then the final
+/// frame, the finished checkpoint and the summary.
+fn drive(
+    res: &Resolved,
+    dir: &Path,
+    sim: &mut Simulation,
+    out: &mut Outputs,
+    config_toml: &str,
+    quiet: bool,
+) -> Result<(), CliError> {
+    let c = &res.config;
     let relax = res.protocol == Protocol::Relax;
     let shear_steps = res.shear_steps;
     let max_steps =
@@ -346,7 +371,7 @@ fn execute(
             }
         }
         if c.snapshot_every > 0 && step % c.snapshot_every == 0 {
-            out.snapshot(&mut sim)?;
+            out.snapshot(sim)?;
         }
         if stop {
             break;
@@ -368,7 +393,7 @@ fn execute(
     out.flush(false)?;
     let (_, sn_base, traj_base, ct_base) = out.lengths()?;
     if c.snapshot_every == 0 || sim.step % c.snapshot_every != 0 {
-        out.snapshot(&mut sim)?;
+        out.snapshot(sim)?;
     }
     out.flush(false)?;
     if let Some(t) = &out.traj {
@@ -377,19 +402,9 @@ fn execute(
     progress.finish();
     let ts_len = out.lengths()?.0;
     let lengths = (if ts_base > 0 { ts_base } else { ts_len }, sn_base, traj_base, ct_base);
-    let ck = Outputs::checkpoint(&config_toml, lengths, true, &sim);
+    let ck = Outputs::checkpoint(config_toml, lengths, true, sim);
     checkpoint::save(dir, &ck)?;
-    write_summary(res, dir)?;
-    if !quiet {
-        eprintln!(
-            "spherojam: {} run finished at step {} (strain {:.4}); results in {}",
-            res.protocol.name(),
-            sim.step,
-            sim.sys.boxx.strain(),
-            dir.display()
-        );
-    }
-    Ok(())
+    write_summary(res, dir)
 }
 
 fn write_summary(res: &Resolved, dir: &Path) -> Result<(), CliError> {
