@@ -343,12 +343,12 @@ fn drive(
     loop {
         let step = sim.step;
         let due = match res.checkpoint {
-            CheckpointEvery::Steps(k) => step % k == 0,
+            CheckpointEvery::Steps(k) => step.is_multiple_of(k),
             CheckpointEvery::Wall(d) => last_ck_time.elapsed() >= d,
         };
         if (due || first) && !(first && step == last_ck_step && step != 0) {
             out.flush(true)?;
-            let ck = Outputs::checkpoint(&config_toml, out.lengths()?, false, &sim);
+            let ck = Outputs::checkpoint(config_toml, out.lengths()?, false, sim);
             checkpoint::save(dir, &ck)?;
             last_ck_step = step;
             last_ck_time = Instant::now();
@@ -358,11 +358,11 @@ fn drive(
             sim.stop_shear();
         }
         let mut stop = step >= max_steps;
-        if stop && step % c.sample_every != 0 {
+        if stop && !step.is_multiple_of(c.sample_every) {
             out.ts.flush().map_err(out.err(TIMESERIES))?;
             ts_base = out.lengths()?.0;
         }
-        if step % c.sample_every == 0 || stop {
+        if step.is_multiple_of(c.sample_every) || stop {
             let s = sim.sample();
             out.sample(&s)?;
             progress.update(step, s.strain, s.p());
@@ -370,7 +370,7 @@ fn drive(
                 stop = true;
             }
         }
-        if c.snapshot_every > 0 && step % c.snapshot_every == 0 {
+        if c.snapshot_every > 0 && step.is_multiple_of(c.snapshot_every) {
             out.snapshot(sim)?;
         }
         if stop {
@@ -392,7 +392,7 @@ fn drive(
     // them off).
     out.flush(false)?;
     let (_, sn_base, traj_base, ct_base) = out.lengths()?;
-    if c.snapshot_every == 0 || sim.step % c.snapshot_every != 0 {
+    if c.snapshot_every == 0 || !sim.step.is_multiple_of(c.snapshot_every) {
         out.snapshot(sim)?;
     }
     out.flush(false)?;
