@@ -361,7 +361,9 @@ for c, q, e, m, d, p, g in rows:
 # What a failing comparison has taught us so far (shown under the table when it fails).
 LEARNED = {
     "Newtonian exponent": "at the quick suite's rates (1e-3..4e-3) phi = 0.62 is shear thinning (exponent below 1): "
-    "the Newtonian window of the seed (eta_p flat for 5e-6..1e-4 at phi = 0.60) lies at lower rates.",
+    "the Newtonian window of the seed (eta_p flat for 5e-6..1e-4 at phi = 0.60) lies at lower rates."
+    if quick else "over the half decade 5e-5..1e-4 the exponent at phi = 0.62 carries an error of 0.2 at N = 64 and comes "
+    "out below 1 (shear thinning); whether the Newtonian window starts below 5e-5 at this density is not yet tested.",
     "Bagnold exponent": "not yet understood; an untested hypothesis: near the contact onset the exponent falls below 2.",
     "O_0 peak position": "the quick rates are ten times the seed's 1e-4; whether the peak moves with the rate is not yet tested.",
     "tau fit phi_J": "the fitted divergence lies below the seed's graphical 0.705: our runs are smaller (N = 256 quick, "
@@ -371,8 +373,10 @@ LEARNED = {
     "1.4^3 lighter it comes within about one error of the band from phi = 0.56 (validation/conventions/README.md).",
     "B_p at phi": "at the seed's stated masses B_p is 2.5-3x the seed's; with every mass 1.4^3 lighter (the big particle's mass 1) "
     "B_p(0.52) is 9.4 +- 1.3 against 12.5 +- 1.5, eight seeds (validation/conventions/README.md): an unstated unit of mass in the seed.",
-    "p_el / p": "at the quick rates (up to 3e-3) p_el / p exceeds 1 by a few tenths of a percent (the dissipative "
-    "pressure is negative); the last full run found p_el / p within 0.0002 of 1 at the seed's rates (1e-4 and below).",
+    "p_el / p": "p_el / p exceeds 1 by a few tenths of a percent (the dissipative pressure is negative)"
+    + (" at the quick rates (up to 3e-3)." if quick else ", also at the seed's rates: 1.003-1.005 at phi = 0.60 for every "
+       "rate from 2.5e-5 to 1e-4 and both axis conventions in validation/conventions; the seed's 'within 0.1 %' is a "
+       "reading of its figure 3, so the gap may be the reading's; not yet understood."),
     "collapse": "the collapse over one decade of rates does not pin phi_J for prolates (refits with other orders move it by 0.03).",
 }
 notes = []
@@ -417,23 +421,21 @@ if not quick:
 
     lines += ["", "## Comparison with the seed", ""]
     c1, c13, rx = load("collapse-1.0.json"), load("collapse-1.3.json"), load("relaxation.json")
-    if c1:
-        pj, b = c1["phi_J"], c1["beta"]
-        lines.append(f"* **Spheres** (collapse, N = 64, gamma_dot = 1e-4..1e-3): phi_J = {pj['value']:.4f} ± {pj['error']:.4f} "
-                     f"against the seed's ~0.64 ({apart(pj['value'], pj['error'], 0.64):.1f} errors apart), beta = {b['value']:.2f} ± {b['error']:.2f} "
-                     f"against ~2.5 ({apart(b['value'], b['error'], 2.5):.1f} errors apart).")
+    def versus(v, key):
+        e, ee, _ = SEED[key]
+        return f"against the seed's {e:g} ± {ee:g} ({abs(v['value'] - e) / math.hypot(v['error'], ee):.1f} combined errors)"
+
+    for fit, label, a in ((c1, "Spheres", "1.0"), (c13, "Prolate alpha = 1.3", "1.3")):
+        if fit:
+            pj, b = fit["phi_J"], fit["beta"]
+            lines.append(f"* **{label}** (collapse, N = 64, gamma_dot = 1e-4..1e-3): phi_J = "
+                         f"{pj['value']:.4f} ± {pj['error']:.4f} {versus(pj, f'phi_J({a})')}, beta = {b['value']:.2f} ± "
+                         f"{b['error']:.2f} {versus(b, f'beta({a})')}, chi2/dof {fit['stats']['chi2_per_dof']:.2f}.")
     if c13:
-        pj, b = c13["phi_J"], c13["beta"]
-        lines.append(f"* **Prolate alpha = 1.3** (same protocol, densities to 0.78): phi_J = {pj['value']:.4f} ± {pj['error']:.4f}, "
-                     f"beta = {b['value']:.2f} ± {b['error']:.2f} against the seed's ~4 ({apart(b['value'], b['error'], 4.0):.1f} errors apart), "
-                     f"chi2/dof {c13['stats']['chi2_per_dof']:.2f}. The seed gives no number for phi_J(1.3) (it reads phi_J >~ 0.65 for "
-                     "alpha > 1 off its figure 2.5a, and 0.705 for alpha = 1.2 from relaxation), so our value is higher than what its "
-                     "figures suggest. This is a window effect, not an engine one: the same protocol reproduces the sphere values, but for "
-                     "alpha = 1.3 one decade of shear rates does not pin phi_J: the table of an earlier run of this suite, refitted by hand "
-                     "(2026-12-13) with polynomial orders 3 to 5, gave phi_J 0.738 to 0.767 and beta 5.3 to 7.0 (0.727 and 4.6 without "
-                     "the densities below 0.60), while for spheres the same refits stayed within 0.637 to 0.645 (beta 2.4 to 2.9); "
-                     "two runs of the suite gave 0.740 +- 0.015 and 0.718 +- 0.010. Rates down to 1e-5 (ten times longer runs) "
-                     "would be needed to close the gap.")
+        lines.append("  One decade of rates pins phi_J for prolates less well than for spheres: the table of an earlier run "
+                     "of this suite, refitted by hand (2026-12-13) with polynomial orders 3 to 5, gave phi_J 0.738 to 0.767 at "
+                     "alpha = 1.3, while for spheres the same refits stayed within 0.637 to 0.645; the seed's protocol (rates "
+                     "1e-5..1e-4, order 5, |X| < 0.4) is run in validation/seed-protocol/.")
     if rx and rl:
         pj, b, st = rx["phi_J"], rx["beta"], rx["stats"]
         scale = math.sqrt(max(st["chi2_per_dof"], 1.0))
@@ -450,8 +452,8 @@ if not quick:
                      f"{apart(pj['value'], ej, 0.705):.1f} and {apart(b['value'], eb, 4.16):.1f} errors from the seed's graphical 0.705 and 4.16. "
                      "The seed relaxes N = 16384 and reads phi_J and beta off a log-log plot; tau depends on the pre-shear rate (the seed's "
                      "section 1.1.3: it grows with it) and on the system size near phi_J, and our densest point (0.675) weighs most in the fit.")
-    lines += ["", "The seed's phi_J and beta are read off figures ('~') without errors, so every distance above is in our",
-              "errors only. Below phi = 0.62 the relaxation is gas-like (tau falls as phi grows), so the relaxation fit starts there."]
+    lines += ["", "The seed's numbers and their errors are those of validation/seed-figures.md, so the distances are in",
+              "combined errors. Below phi = 0.62 the relaxation is gas-like (tau falls as phi grows), so the relaxation fit starts there."]
 report = os.path.join(HERE, f"report{'-quick' if quick else ''}.md")
 with open(report, "w") as f:
     f.write("\n".join(lines) + "\n")
