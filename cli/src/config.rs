@@ -205,8 +205,7 @@ impl RunConfig {
         }
         let mut mixture = self.mixture()?;
         let model = Model { k_e: c.ke, k_d: c.kd, dissipation };
-        let (table, mut boxx, _) =
-            mixture.build(c.shear_rate).map_err(|e| CliError::Input(e.to_string()))?;
+        let (table, mut boxx, _) = mixture.build(c.shear_rate)?;
         let mut c = c.clone();
         let init = match &c.init {
             Some(path) => {
@@ -228,8 +227,7 @@ impl RunConfig {
             None => None,
         };
         let cutoff = 2.0 * table.max_bounding_radius() + c.skin;
-        boxx.check_cutoff(cutoff, table.max_bounding_radius())
-            .map_err(|e| CliError::Input(e.to_string()))?;
+        boxx.check_cutoff(cutoff, table.max_bounding_radius())?;
         let dt_max = max_stable_dt(&table, &model, dynamics);
         if c.dt > dt_max {
             return Err(CliError::Input(format!(

@@ -1,5 +1,6 @@
 //! The user-facing error of the command line: one line, naming the problem and the fix.
 
+use spherojam_core::{BoxError, SetupError, SimError};
 use spherojam_io::IoError;
 use std::path::PathBuf;
 
@@ -12,6 +13,23 @@ pub enum CliError {
     /// An input file or argument is malformed or holds an invalid value.
     #[error("{0}")]
     Input(String),
+    /// The system the parameters describe cannot be built (the engine's error).
+    #[error(transparent)]
+    Setup(#[from] SetupError),
+    /// The box cannot hold the list's cutoff (the engine's error).
+    #[error(transparent)]
+    Box(#[from] BoxError),
+    /// A simulation cannot be assembled from the parameters (the engine's error).
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    /// A run stopped because its physics broke down (a non-finite state, an overlap too deep).
+    #[error("{source}; the last good checkpoint is in {}", dir.display())]
+    Stopped {
+        /// Why it stopped.
+        source: SimError,
+        /// The run directory.
+        dir: PathBuf,
+    },
     /// Some runs of a sweep failed (each failure is recorded in its run directory).
     #[error("{0}")]
     Failed(String),
@@ -28,12 +46,39 @@ impl CliError {
         CliError::Io(IoError::Write { path: path.into(), source })
     }
 
-    /// Process exit code: 2 for bad input, unreadable or malformed files, 1 for failures
-    /// writing output or failed runs.
+    /// Process exit code: 2 for bad input, unreadable or malformed files and runs stopped by
+    /// their physics (a parameter such as dt is the fix), 1 for failures writing output or
+    /// failed sweep runs.
     pub fn exit_code(&self) -> u8 {
         match self {
-            CliError::Io(IoError::Read { .. } | IoError::Format(_)) | CliError::Input(_) => 2,
+            CliError::Io(IoError::Read { .. } | IoError::Format(_))
+            | CliError::Input(_)
+            | CliError::Setup(_)
+            | CliError::Box(_)
+            | CliError::Sim(_)
+            | CliError::Stopped { .. } => 2,
             CliError::Io(IoError::Write { .. }) | CliError::Failed(_) => 1,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A run stopped by its physics is one line naming the engine's reason and where the
+    /// last good checkpoint is, and exits with code 2, as the engine's setup errors do.
+    #[test]
+    fn stops_name_the_reason_and_the_checkpoint() {
+        let source = SimError::DeepOverlap { step: 7, i: 1, j: 2, mu: 1e-4 };
+        let e = CliError::Stopped { source, dir: PathBuf::from("runs/a") };
+        let msg = e.to_string();
+        assert!(msg.starts_with("overlap too deep at step 7: particles 1 and 2"), "{msg}");
+        assert!(msg.ends_with("; the last good checkpoint is in runs/a"), "{msg}");
+        assert!(!msg.contains('\n'));
+        assert_eq!(e.exit_code(), 2);
+        let setup =
+            CliError::from(SetupError::OutOfRange { what: "phi", range: "in (0, 1)", value: 2.0 });
+        assert_eq!(setup.exit_code(), 2);
     }
 }

@@ -81,8 +81,7 @@ fn fresh_simulation(
         Model::default(),
         spherojam_workloads::BENCH_RATE,
         2017,
-    )
-    .map_err(|e| CliError::Input(e.to_string()))?;
+    )?;
     let mut sim = spherojam_core::Simulation::new(
         sys,
         state,
@@ -90,8 +89,7 @@ fn fresh_simulation(
         kind.make(threads),
         DEFAULT_DT,
         Dynamics::Inertial,
-    )
-    .map_err(|e| CliError::Input(e.to_string()))?;
+    )?;
     sim.set_sampling(spherojam_workloads::BENCH_SAMPLE_EVERY, u64::MAX);
     Ok(sim)
 }
@@ -155,11 +153,11 @@ pub fn run(a: &BenchArgs) -> Result<(), CliError> {
             };
             // Steps in batches, as a run takes them between samples.
             let batch = (1_000_000 / n as u64).clamp(1, 100);
-            sim.steps(3).map_err(|e| CliError::Input(e.to_string()))?;
+            sim.steps(3)?;
             let (start, builds) = (Instant::now(), sim.list.builds());
             let mut steps = 0u64;
             while start.elapsed().as_secs_f64() < a.seconds || steps < 5 {
-                sim.steps(batch).map_err(|e| CliError::Input(e.to_string()))?;
+                sim.steps(batch)?;
                 steps += batch;
             }
             let rate = (steps as f64 * n as f64) / start.elapsed().as_secs_f64();

@@ -209,14 +209,12 @@ fn simulation(res: &Resolved) -> Result<Simulation, CliError> {
     let c = &res.config;
     let (sys, state) = match &res.init {
         Some(init) => {
-            let (species, _, _) =
-                res.mixture.build(c.shear_rate).map_err(|e| CliError::Input(e.to_string()))?;
+            let (species, _, _) = res.mixture.build(c.shear_rate)?;
             let boxx = init.boxx(c.shear_rate)?;
             let state = init.start(&boxx);
             (System { species, boxx, model: res.model }, state)
         }
-        None => sheared_mixture(&res.mixture, res.model, c.shear_rate, c.seed)
-            .map_err(|e| CliError::Input(e.to_string()))?,
+        None => sheared_mixture(&res.mixture, res.model, c.shear_rate, c.seed)?,
     };
     Simulation::new(
         sys,
@@ -226,7 +224,7 @@ fn simulation(res: &Resolved) -> Result<Simulation, CliError> {
         c.dt,
         res.dynamics,
     )
-    .map_err(|e| CliError::Input(e.to_string()))
+    .map_err(CliError::from)
 }
 
 /// Refuses an `init` state with a pair beyond the overlap guard (before anything is written).
@@ -337,9 +335,7 @@ fn drive(
     let mut first = true;
     // Length of timeseries.csv before a closing row off the sampling schedule (0: none).
     let mut ts_base = 0;
-    let fail = |e: spherojam_core::SimError| {
-        CliError::Input(format!("{e}; the last good checkpoint is in {}", dir.display()))
-    };
+    let fail = |source| CliError::Stopped { source, dir: dir.to_path_buf() };
     loop {
         let step = sim.step;
         let due = match res.checkpoint {
