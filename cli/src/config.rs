@@ -3,7 +3,7 @@
 //! in full before anything runs or is written. TOML keys are the flag names with underscores.
 
 use crate::error::CliError;
-use crate::params::{MAX_STEPS, check, check_choice, param, range_err};
+use crate::params::{MAX_STEPS, RELAX_ONLY, check_table, param, range_err};
 pub use crate::params::{RunArgs, RunConfig};
 use spherojam_core::Ellipsoid;
 use spherojam_core::Mixture;
@@ -134,26 +134,16 @@ impl RunConfig {
     /// Validates every value and converts to the engine's types. Nothing is run or written.
     pub fn validate(&self, protocol: Protocol) -> Result<Resolved, CliError> {
         let c = self;
+        // Every range of the table; those that depend on other keys follow.
+        let relax_only = if protocol == Protocol::Relax { "" } else { RELAX_ONLY };
+        check_table(c, relax_only)?;
         if let Some(p) = &c.protocol {
-            check_choice("protocol", p)?;
             if p != protocol.name() {
                 return Err(CliError::Input(format!(
                     "the configuration is for a {p} run (key protocol): run it with `spherojam {p}`, or remove the key"
                 )));
             }
         }
-        check("n", c.n as f64)?;
-        check("phi", c.phi)?;
-        check("alpha", c.alpha)?;
-        check("size_ratio", c.size_ratio)?;
-        check("big_fraction", c.big_fraction)?;
-        if let Some(d) = c.density {
-            check("density", d)?;
-        }
-        check("ke", c.ke)?;
-        check("kd", c.kd)?;
-        check_choice("dissipation", &c.dissipation)?;
-        check_choice("dynamics", &c.dynamics)?;
         let dissipation: Dissipation = c.dissipation.parse().expect("checked choice");
         let dynamics: Dynamics = c.dynamics.parse().expect("checked choice");
         if !dynamics.supports(dissipation) {
@@ -165,8 +155,6 @@ impl RunConfig {
         if dynamics == Dynamics::Overdamped && c.kd <= 0.0 {
             return Err(range_err("kd", "> 0 for overdamped dynamics", c.kd));
         }
-        check("shear_rate", c.shear_rate)?;
-        check("dt", c.dt)?;
         let shear_steps = self.shear_steps()?;
         if protocol == Protocol::Relax && c.shear_rate == 0.0 {
             return Err(range_err(
@@ -186,7 +174,6 @@ impl RunConfig {
                 transient,
             ));
         }
-        check("sample_every", c.sample_every as f64)?;
         let checkpoint = self.checkpoint_every()?;
         if c.backend != "auto" {
             c.backend.parse::<spherojam_backends::BackendKind>().map_err(|e| {
@@ -195,8 +182,6 @@ impl RunConfig {
                 ))
             })?;
         }
-        check("threads", c.threads as f64)?;
-        check("skin", c.skin)?;
         if c.out.trim().is_empty() {
             return Err(range_err("out", "a directory path", "\"\""));
         }
@@ -212,7 +197,6 @@ impl RunConfig {
                 let mut init = crate::init::read(Path::new(path))?;
                 let mut phi = init.check(&table)?;
                 if let Some(target) = c.init_phi {
-                    check("init_phi", target)?;
                     init.rescale(phi, target, c.shear_rate);
                     phi = init.check(&table)?;
                 }
@@ -264,7 +248,6 @@ impl RunConfig {
                 // Neither given (a sweep spec or a run.toml may leave both out): the default
                 // strain, as on the command line.
                 let s = strain.unwrap_or(DEFAULT_STRAIN);
-                check("strain", s)?;
                 if s > 0.0 && c.shear_rate == 0.0 {
                     return Err(CliError::Input(
                         "strain > 0 needs shear_rate > 0 (or give steps instead)".into(),
@@ -282,12 +265,8 @@ impl RunConfig {
                 }
                 steps as u64
             }
-            (None, Some(n)) => {
-                if n as f64 > MAX_STEPS {
-                    return Err(range_err("steps", &format!("at most {MAX_STEPS:e}"), n));
-                }
-                n
-            }
+            // In range: checked against the table.
+            (None, Some(n)) => n,
         })
     }
 
@@ -316,8 +295,6 @@ impl RunConfig {
     /// The keys that only `relax` reads.
     fn check_relax(&self) -> Result<(), CliError> {
         let c = self;
-        check("relax_p_stop", c.relax_p_stop)?;
-        check("relax_time_max", c.relax_time_max)?;
         if c.relax_time_max / c.dt > MAX_STEPS {
             return Err(range_err(
                 "relax_time_max",
@@ -325,8 +302,6 @@ impl RunConfig {
                 format!("{:e}", c.relax_time_max),
             ));
         }
-        check("fit_p_min", c.fit_p_min)?;
-        check("fit_p_max", c.fit_p_max)?;
         if c.fit_p_min >= c.fit_p_max {
             return Err(CliError::Input(format!(
                 "fit_p_min ({}) must be below fit_p_max ({})",

@@ -374,6 +374,26 @@ pub fn check(key: &str, v: f64) -> Result<(), CliError> {
     if r.contains(v) { Ok(()) } else { Err(range_err(key, &r.to_string(), v)) }
 }
 
+/// Checks every key of `config` that is set against its row of [`PARAMS`] (numbers against
+/// their ranges, words against their choices), in the table's order, skipping the keys of
+/// section `skip`; ranges that depend on other keys are checked where they are used.
+pub fn check_table(config: &RunConfig, skip: &str) -> Result<(), CliError> {
+    let keys = toml::Table::try_from(config).map_err(|e| CliError::Input(format!("{e}")))?;
+    for p in PARAMS.iter().filter(|p| p.section != skip) {
+        match (p.range, keys.get(p.key)) {
+            (Range::Choice(_), Some(toml::Value::String(v))) => check_choice(p.key, v)?,
+            (Range::Choice(_) | Range::Form(_), _) | (_, None) => {}
+            (_, Some(toml::Value::Integer(v))) => check(p.key, *v as f64)?,
+            (_, Some(toml::Value::Float(v))) => check(p.key, *v)?,
+            (_, Some(v)) => return Err(range_err(p.key, &p.range.to_string(), v)),
+        }
+    }
+    Ok(())
+}
+
+/// The section of the keys that only `relax` reads.
+pub const RELAX_ONLY: &str = RELAX;
+
 /// Checks a word against the choices of its key.
 pub fn check_choice(key: &str, v: &str) -> Result<(), CliError> {
     match param(key).range {

@@ -164,7 +164,10 @@ const BAD: &[(&[&str], &str)] = &[
     (&["--n", "1"], "n must be in [2, 1073741824]"),
     (&["--n", "100000000000"], "n must be in [2, 1073741824]"),
     (&["--strain", "1e300"], "strain must be at most 1e15 steps"),
-    (&["--steps", "10000000000000000"], "steps must be at most 1e15"),
+    (
+        &["--steps", "10000000000000000"],
+        "steps must be in [0, 1000000000000000], got 10000000000000000 (flag --steps",
+    ),
     (&["--n", "abc"], "invalid value 'abc'"),
     (&["--phi", "0"], "phi must be in (0, 1)"),
     (&["--phi", "1.2"], "phi must be in (0, 1)"),
