@@ -137,12 +137,12 @@ impl RunConfig {
         // Every range of the table; those that depend on other keys follow.
         let relax_only = if protocol == Protocol::Relax { "" } else { RELAX_ONLY };
         check_table(c, relax_only)?;
-        if let Some(p) = &c.protocol {
-            if p != protocol.name() {
-                return Err(CliError::Input(format!(
-                    "the configuration is for a {p} run (key protocol): run it with `spherojam {p}`, or remove the key"
-                )));
-            }
+        if let Some(p) = &c.protocol
+            && p != protocol.name()
+        {
+            return Err(CliError::Input(format!(
+                "the configuration is for a {p} run (key protocol): run it with `spherojam {p}`, or remove the key"
+            )));
         }
         let dissipation: Dissipation = c.dissipation.parse().expect("checked choice");
         let dynamics: Dynamics = c.dynamics.parse().expect("checked choice");
