@@ -2,7 +2,7 @@
 //! from each row the field of [`RunConfig`] (a TOML key of `run.toml`, with its default and
 //! serde rule), the flag of `shear` and `relax` in [`RunArgs`] (where the row has one: the key
 //! with dashes) and the entry of [`PARAMS`] (section, unit, valid range, doc). From these come
-//! the help of the flags ([`document`]), the range checks and their messages ([`check`],
+//! the help of the flags ([`document`]), the range checks and their messages ([`check_table`],
 //! [`range_err`]), the conflicts of `--resume`, and `spherojam config --print-default`
 //! ([`default_toml`]).
 
