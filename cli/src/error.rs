@@ -77,8 +77,9 @@ mod tests {
         assert!(msg.ends_with("; the last good checkpoint is in runs/a"), "{msg}");
         assert!(!msg.contains('\n'));
         assert_eq!(e.exit_code(), 2);
-        let setup =
-            CliError::from(SetupError::OutOfRange { what: "phi", range: "in (0, 1)", value: 2.0 });
+        let setup = CliError::from(SetupError::from(
+            spherojam_core::limits::PHI.check("phi", 2.0).unwrap_err(),
+        ));
         assert_eq!(setup.exit_code(), 2);
     }
 }

@@ -8,70 +8,9 @@
 
 use crate::error::CliError;
 use serde::{Deserialize, Serialize};
+pub use spherojam_core::limits::{self, MAX_PARTICLES, Range};
 use spherojam_core::{DEFAULT_DT, DEFAULT_SKIN};
 use std::path::PathBuf;
-
-/// The values a parameter may take.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Range {
-    /// Finite and in `(lo, hi)`.
-    Open(f64, f64),
-    /// In `[lo, hi]`.
-    Closed(f64, f64),
-    /// Finite and in `(lo, hi]`.
-    OpenClosed(f64, f64),
-    /// Finite and `> 0`.
-    Positive,
-    /// Finite and `>= 0`.
-    NonNegative,
-    /// Finite and `>= x`.
-    AtLeast(f64),
-    /// An integer in `[lo, hi]`.
-    Int(u64, u64),
-    /// One of these words.
-    Choice(&'static [&'static str]),
-    /// A form described in words and checked where it is parsed.
-    Form(&'static str),
-}
-
-impl Range {
-    /// Whether the number `v` is in range (always true for `Choice` and `Form`).
-    pub fn contains(self, v: f64) -> bool {
-        match self {
-            Range::Open(lo, hi) => v.is_finite() && v > lo && v < hi,
-            Range::Closed(lo, hi) => v >= lo && v <= hi,
-            Range::OpenClosed(lo, hi) => v.is_finite() && v > lo && v <= hi,
-            Range::Positive => v.is_finite() && v > 0.0,
-            Range::NonNegative => v.is_finite() && v >= 0.0,
-            Range::AtLeast(x) => v.is_finite() && v >= x,
-            Range::Int(lo, hi) => v >= lo as f64 && v <= hi as f64 && v.fract() == 0.0,
-            Range::Choice(_) | Range::Form(_) => true,
-        }
-    }
-}
-
-impl std::fmt::Display for Range {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match *self {
-            Range::Open(lo, hi) => write!(f, "in ({lo}, {hi})"),
-            Range::Closed(lo, hi) => write!(f, "in [{lo}, {hi}]"),
-            Range::OpenClosed(lo, hi) => write!(f, "in ({lo}, {hi}]"),
-            Range::Positive => write!(f, "finite and > 0"),
-            Range::NonNegative => write!(f, "finite and >= 0"),
-            Range::AtLeast(x) => write!(f, "finite and >= {x}"),
-            Range::Int(lo, u64::MAX) => write!(f, "an integer >= {lo}"),
-            Range::Int(lo, hi) => write!(f, "in [{lo}, {hi}]"),
-            Range::Choice(words) => {
-                let w: Vec<String> = words.iter().map(|w| format!("`{w}`")).collect();
-                match w.len() {
-                    2 => write!(f, "{} or {}", w[0], w[1]),
-                    _ => write!(f, "one of {}", w.join(", ")),
-                }
-            }
-            Range::Form(text) => f.write_str(text),
-        }
-    }
-}
 
 /// How `config --print-default` shows a key.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -114,9 +53,6 @@ impl Param {
 /// The most steps one run may take (about 30 years at 1e6 steps/s; beyond it a strain, time
 /// or `dt` is surely a typo).
 pub const MAX_STEPS: f64 = 1e15;
-
-/// The most particles (pair lists index particles with 31 bits; a particle takes about 1 kB).
-pub const MAX_PARTICLES: usize = 1 << 30;
 
 const RUN: &str = "run";
 const SYSTEM: &str = "system";
@@ -237,17 +173,17 @@ run_parameters! {
         "the command this configuration is for (every run.toml has it)",
         [.unset("either", Shown::Example("\"shear\""))];
     n: usize = 1024, [], flag [Option<usize>;],
-        SYSTEM, "", Range::Int(2, MAX_PARTICLES as u64),
+        SYSTEM, "", limits::PARTICLES,
         "number of particles (50:50 small/big by default)", [];
     phi: f64 = 0.65, [], flag [Option<f64>;],
-        SYSTEM, "", Range::Open(0.0, 1.0), "packing fraction sum V_i / V", [];
+        SYSTEM, "", limits::PHI, "packing fraction sum V_i / V", [];
     phi_convention: String = "volume".into(), [#[serde(skip_serializing_if = "is_volume")]],
         flag [Option<String>;],
         SYSTEM, "", Range::Choice(&["volume", "seed"]),
         "how phi is read: volume (the true sum V_i / V) or seed (the seed report's: oblates true phi / alpha)",
         [.unset("volume", Shown::Example("\"seed\""))];
     alpha: f64 = 1.3, [], flag [Option<f64>;],
-        SYSTEM, "", Range::Closed(0.1, 10.0),
+        SYSTEM, "", limits::ALPHA,
         "aspect ratio a/b of both species (> 1 prolate, < 1 oblate)", [];
     axes: String = "volume".into(), [#[serde(skip_serializing_if = "is_volume")]],
         flag [Option<String>;],
@@ -255,12 +191,12 @@ run_parameters! {
         "semi-axes from alpha: volume (the volume of the sphere of radius R) or long (the long semi-axis is R, small mass 1)",
         [.unset("volume", Shown::Example("\"long\""))];
     size_ratio: f64 = 1.4, [], flag [Option<f64>;],
-        SYSTEM, "", Range::AtLeast(1.0), "nominal radius big/small; small R = 0.5", [];
+        SYSTEM, "", limits::SIZE_RATIO, "nominal radius big/small; small R = 0.5", [];
     big_fraction: f64 = 0.5, [], flag [Option<f64>;],
-        SYSTEM, "", Range::Closed(0.0, 1.0), "fraction of big particles", [];
+        SYSTEM, "", limits::BIG_FRACTION, "fraction of big particles", [];
     density: Option<f64> = None, [#[serde(skip_serializing_if = "Option::is_none")]],
         flag [Option<f64>;],
-        SYSTEM, "m/d^3", Range::Positive, "mass per volume",
+        SYSTEM, "m/d^3", limits::DENSITY, "mass per volume",
         [.unset("small mass 1", Shown::Example("1.909859"))];
     small_axes: Option<[f64; 3]> = None, [#[serde(skip_serializing_if = "Option::is_none")]],
         flag [],
@@ -273,9 +209,9 @@ run_parameters! {
         "explicit semi-axes of the big species (give both or neither)",
         [.unset("from alpha", Shown::Example("[0.84, 0.63, 0.63]"))];
     ke: f64 = 1.0, [], flag [Option<f64>;],
-        MODEL, "k_e", Range::Positive, "elastic constant k_e", [];
+        MODEL, "k_e", limits::K_E, "elastic constant k_e", [];
     kd: f64 = 0.5, [], flag [Option<f64>;],
-        MODEL, "m/t0", Range::NonNegative, "dissipation constant k_d", [];
+        MODEL, "m/t0", limits::K_D, "dissipation constant k_d", [];
     dissipation: String = "cd".into(), [], flag [Option<String>;],
         MODEL, "", Range::Choice(&["cd", "rd"]),
         "cd (contact, with rotation) or rd (reservoir)", [];
@@ -293,7 +229,7 @@ run_parameters! {
         DRIVE, "", Range::Int(0, MAX_STEPS as u64), "steps to shear for, instead of strain",
         [.unset("none", Shown::Example("4000"))];
     dt: f64 = DEFAULT_DT, [], flag [Option<f64>;],
-        DRIVE, "t0", Range::Positive,
+        DRIVE, "t0", limits::DT,
         "time step, below the stability bound for k_e, k_d and the masses", [];
     transient: Option<f64> = None, [#[serde(skip_serializing_if = "Option::is_none")]],
         flag [Option<f64>;],

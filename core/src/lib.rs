@@ -29,6 +29,7 @@ compile_error!("spherojam-core needs feature `std` or feature `libm` for its mat
 
 pub mod backend;
 pub mod contact;
+pub mod limits;
 pub mod math;
 pub mod rng;
 

@@ -6,6 +6,7 @@
 //! fraction `phi = sum_i V_i / V`.
 
 use crate::lees_edwards::{BoxError, LeesEdwards};
+use crate::limits::{self, OutOfRange};
 use crate::math::{Real, Vec3, cbrt, floor};
 use crate::rng::{Xoshiro256pp, uniform, unit_quaternion};
 use crate::shape::{Ellipsoid, ShapeError};
@@ -23,15 +24,8 @@ pub enum SetupError {
     #[error(transparent)]
     Box(#[from] BoxError),
     /// A mixture parameter is out of range.
-    #[error("{what} must be {range}, got {value}")]
-    OutOfRange {
-        /// Parameter name.
-        what: &'static str,
-        /// Allowed range.
-        range: &'static str,
-        /// Value given.
-        value: Real,
-    },
+    #[error(transparent)]
+    OutOfRange(#[from] OutOfRange),
 }
 
 /// Specification of a bidisperse mixture. All lengths in small-particle diameters.
@@ -85,20 +79,12 @@ impl Mixture {
         &self,
         shear_rate: Real,
     ) -> Result<(SpeciesTable, LeesEdwards, Vec<u16>), SetupError> {
-        let range = |what, range, value: Real, ok: bool| {
-            if ok { Ok(()) } else { Err(SetupError::OutOfRange { what, range, value }) }
-        };
-        range("n", ">= 2", self.n as Real, self.n >= 2)?;
-        range("phi", "in (0, 1)", self.phi, self.phi > 0.0 && self.phi < 1.0)?;
-        range("alpha", "in [0.1, 10]", self.alpha, (0.1..=10.0).contains(&self.alpha))?;
-        range("size_ratio", ">= 1", self.size_ratio, self.size_ratio >= 1.0)?;
-        range(
-            "big_fraction",
-            "in [0, 1]",
-            self.big_fraction,
-            (0.0..=1.0).contains(&self.big_fraction),
-        )?;
-        range("density", "> 0", self.density, self.density > 0.0 && self.density.is_finite())?;
+        limits::PARTICLES.check("n", self.n as Real)?;
+        limits::PHI.check("phi", self.phi)?;
+        limits::ALPHA.check("alpha", self.alpha)?;
+        limits::SIZE_RATIO.check("size_ratio", self.size_ratio)?;
+        limits::BIG_FRACTION.check("big_fraction", self.big_fraction)?;
+        limits::DENSITY.check("density", self.density)?;
         let (small, big) = match self.shapes {
             Some(pair) => pair,
             None => (
@@ -127,7 +113,7 @@ impl Mixture {
         }
         let vol: Real = species.iter().map(|&s| table.species[s as usize].shape.volume()).sum();
         let a = self.box_aspect;
-        range("box_aspect", "> 0 in every direction", a.min(), a.min() > 0.0)?;
+        limits::Range::Positive.check("box_aspect", a.min())?;
         let scale = cbrt(vol / self.phi / (a.x * a.y * a.z));
         let boxx = LeesEdwards::new(a * scale, shear_rate)?;
         let bound = table.max_bounding_radius();
@@ -204,11 +190,11 @@ mod tests {
     fn bad_mixtures_are_typed_errors() {
         assert!(matches!(
             Mixture::new(64, 1.2, 1.3).build(0.0),
-            Err(SetupError::OutOfRange { what: "phi", .. })
+            Err(SetupError::OutOfRange(OutOfRange { what: "phi", .. }))
         ));
         assert!(matches!(
             Mixture::new(1, 0.5, 1.3).build(0.0),
-            Err(SetupError::OutOfRange { what: "n", .. })
+            Err(SetupError::OutOfRange(OutOfRange { what: "n", .. }))
         ));
         assert!(matches!(
             Mixture::new(4, 0.6, 3.0).build(0.0),

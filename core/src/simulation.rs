@@ -11,6 +11,7 @@ use crate::integrate::{
     trapezoid_quat,
 };
 use crate::lees_edwards::BoxError;
+use crate::limits::{self, OutOfRange, Range};
 use crate::math::{Real, Vec3};
 use crate::neighbor::{ListState, NeighborList, merge_largest};
 use crate::observe::{Sample, measure};
@@ -25,15 +26,8 @@ pub enum SimError {
     #[error(transparent)]
     Box(#[from] BoxError),
     /// A parameter is out of range.
-    #[error("{what} must be {range}, got {value}")]
-    OutOfRange {
-        /// The parameter's name.
-        what: &'static str,
-        /// Its allowed range, in words.
-        range: &'static str,
-        /// The value given.
-        value: Real,
-    },
+    #[error(transparent)]
+    OutOfRange(#[from] OutOfRange),
     /// Overdamped dynamics needs reservoir dissipation.
     #[error(
         "overdamped dynamics needs reservoir dissipation (rd): contact dissipation (cd) runs inertial"
@@ -309,24 +303,15 @@ impl Simulation {
         dt: Real,
         dynamics: Dynamics,
     ) -> Result<Self, SimError> {
-        if !(dt.is_finite() && dt > 0.0) {
-            return Err(SimError::OutOfRange { what: "dt", range: "> 0", value: dt });
-        }
-        if !(sys.model.k_e.is_finite() && sys.model.k_e > 0.0) {
-            return Err(SimError::OutOfRange { what: "k_e", range: "> 0", value: sys.model.k_e });
-        }
-        if !(sys.model.k_d.is_finite() && sys.model.k_d >= 0.0) {
-            return Err(SimError::OutOfRange { what: "k_d", range: ">= 0", value: sys.model.k_d });
-        }
+        limits::DT.check("dt", dt)?;
+        limits::K_E.check("k_e", sys.model.k_e)?;
+        limits::K_D.check("k_d", sys.model.k_d)?;
         if !dynamics.supports(sys.model.dissipation) {
             return Err(SimError::OverdampedNeedsRd);
         }
         if dynamics == Dynamics::Overdamped && sys.model.k_d <= 0.0 {
-            return Err(SimError::OutOfRange {
-                what: "k_d",
-                range: "> 0 for overdamped dynamics",
-                value: sys.model.k_d,
-            });
+            let range = Range::Form("> 0 for overdamped dynamics");
+            return Err(OutOfRange { what: "k_d", range, value: sys.model.k_d }.into());
         }
         list.check_box(&sys.species, &sys.boxx)?;
         let strain = sys.boxx.strain();
