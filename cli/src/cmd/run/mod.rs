@@ -32,8 +32,8 @@ pub use meta::{instruction_set, run_protocol};
 use outputs::{Outputs, Progress, werr};
 
 /// Most steps run in one batch ([`Simulation::steps`]): between batches the loop checks the
-/// wall-clock checkpoint interval, so this bounds how late a checkpoint can be (a few
-/// milliseconds at N = 16384).
+/// wall-clock checkpoint interval, so this bounds how late a checkpoint can be (about 0.3 s
+/// at N = 16384 on two threads, 2 ms at N = 64).
 const MAX_BATCH: u64 = 100;
 
 /// The run's configuration, the file `--config` and `--resume` read.
