@@ -172,8 +172,7 @@ impl Kick<'_> {
         (c, Vec3L::from_fn(|m| self.torque[i + m]))
     }
 
-    /// The first half step's rotation ([`RigidL::kick_rotate`]): `omega` of the whole state,
-    /// the rest the chunk's.
+    /// The first half step's rotation ([`RigidL::kick_rotate`]) of the chunk's particles.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     fn rotate<L: Lane>(
@@ -192,7 +191,7 @@ impl Kick<'_> {
             let (c, torque) = self.inputs::<L>(i);
             let (q, l, w) = c.kick_rotate(
                 QuatL::from_fn(|m| quat[k + m]),
-                &Vec3L::from_fn(|m| omega[i + m]),
+                &Vec3L::from_fn(|m| omega[k + m]),
                 &torque,
                 self.h,
                 dt,
@@ -206,8 +205,8 @@ impl Kick<'_> {
         k
     }
 
-    /// The second half kick's angular velocities ([`RigidL::kicked_angular_velocity`]):
-    /// `quat` and `spin` of the whole state, `omega` the chunk's.
+    /// The second half kick's angular velocities ([`RigidL::kicked_angular_velocity`]) of the
+    /// chunk's particles.
     #[inline(always)]
     fn spin<L: Lane>(
         &self,
@@ -220,9 +219,9 @@ impl Kick<'_> {
         while k + L::LANES <= omega.len() {
             let i = self.first + k;
             let (c, torque) = self.inputs::<L>(i);
-            let rot = QuatL::from_fn(|m| quat[i + m]).to_matrix();
+            let rot = QuatL::from_fn(|m| quat[k + m]).to_matrix();
             let w =
-                c.kicked_angular_velocity(&rot, &Vec3L::from_fn(|m| spin[i + m]), &torque, self.h);
+                c.kicked_angular_velocity(&rot, &Vec3L::from_fn(|m| spin[k + m]), &torque, self.h);
             for m in 0..L::LANES {
                 omega[k + m] = w.extract(m);
             }
@@ -230,6 +229,17 @@ impl Kick<'_> {
         }
         k
     }
+}
+
+/// Which halves of velocity Verlet a loop over the particles does (`verlet_loop`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Halves {
+    /// The first half kick, drift and rotation of a step.
+    First,
+    /// The second half kick of a step.
+    Second,
+    /// The second half kick of a step, then the first half of the next.
+    Both,
 }
 
 /// Whether a particle's position and velocities are all finite.
@@ -511,14 +521,23 @@ impl Simulation {
     /// One step: velocity Verlet for inertial dynamics, Heun for overdamped; on the backend's
     /// [`crate::executor::Executor::entry`], if it has one.
     pub fn step(&mut self) -> Result<(), SimError> {
-        self.on_entry(Simulation::step_here)
+        self.on_entry(|s| s.step_here(None, false).map(drop))
     }
 
-    /// `k` steps, as `k` calls of [`Simulation::step`], on one visit of the backend's
-    /// [`crate::executor::Executor::entry`]: a caller outside the pool sleeps and wakes once,
-    /// not once per step. Stops at the first error.
+    /// `k` steps, as `k` calls of [`Simulation::step`] and with the same bits, on one visit
+    /// of the backend's [`crate::executor::Executor::entry`] (a caller outside the pool sleeps
+    /// and wakes once, not once per step), each step's second half kick fused with the next
+    /// one's first (see `verlet_step`). Stops at the first error. After a non-finite error
+    /// inside a batch, the other particles may also have had the next step's first half
+    /// kick and drift (the state holds a non-finite particle and is not a step's either way).
     pub fn steps(&mut self, k: u64) -> Result<(), SimError> {
-        self.on_entry(|s| (0..k).try_for_each(|_| s.step_here()))
+        self.on_entry(|s| {
+            let mut primed = None;
+            for i in 0..k {
+                primed = s.step_here(primed, i + 1 < k)?;
+            }
+            Ok(())
+        })
     }
 
     /// Runs `f` on this simulation where its steps run: on the backend's
@@ -535,14 +554,23 @@ impl Simulation {
         }
     }
 
-    /// [`Simulation::step`] on the calling thread.
-    fn step_here(&mut self) -> Result<(), SimError> {
-        self.ensure_forces();
-        check_overlap(&self.totals, self.step)?;
-        self.sys.boxx.set_strain(self.strain_at(self.step + 1));
-        let bad = match self.dynamics {
-            Dynamics::Inertial => self.verlet_step(),
-            Dynamics::Overdamped => self.heun_step(),
+    /// [`Simulation::step`] on the calling thread. `primed` is what the last call returned:
+    /// `Some` when its loop already did this step's first half (the list's displacement
+    /// measure of it), which this call then skips. With `fuse`, a velocity-Verlet step may do
+    /// the next step's first half and returns `Some`.
+    fn step_here(
+        &mut self,
+        primed: Option<(Real, Real)>,
+        fuse: bool,
+    ) -> Result<Option<(Real, Real)>, SimError> {
+        if primed.is_none() {
+            self.ensure_forces();
+            check_overlap(&self.totals, self.step)?;
+            self.sys.boxx.set_strain(self.strain_at(self.step + 1));
+        }
+        let (bad, primed) = match self.dynamics {
+            Dynamics::Inertial => self.verlet_step(primed, fuse),
+            Dynamics::Overdamped => (self.heun_step(), None),
         };
         self.step += 1;
         self.time = self.step as Real * self.dt;
@@ -550,73 +578,28 @@ impl Simulation {
             Some(particle) => {
                 Err(SimError::NonFinite { what: "position or velocity", particle, step: self.step })
             }
-            None => Ok(()),
+            None => Ok(primed),
         }
     }
 
     /// Velocity Verlet with one force evaluation (see [`crate::integrate`]); leaves the
-    /// forces of the new state valid. The per-particle loops run as
-    /// [`crate::executor::Executor::split`] chunks through [`crate::executor::Executor::run_tasks`]; every particle's
-    /// arithmetic is the same for any split. Returns the first particle whose position or
-    /// velocities are not finite after the step (checked in the last loop, chunk by chunk).
-    fn verlet_step(&mut self) -> Option<usize> {
-        let n = self.state.len();
-        let (dt, h) = (self.dt, 0.5 * self.dt);
-        let chunk = n.div_ceil(self.backend.executor().split(n).max(1)).max(1);
-        let mut bad: Vec<Option<usize>> = alloc::vec![None; n.div_ceil(chunk)];
-        // The loop below writes every position, orientation and velocity of the predicted
-        // state; only its species (and lengths) must be those of the state.
-        if self.pred.len() != n || self.pred.species != self.state.species {
-            self.pred.clone_from(&self.state);
-        }
-        self.spin.resize(n, Vec3::zeros());
-        self.rigid.clear();
-        self.rigid.extend(self.sys.species.species.iter().map(|sp| Rigid::new(sp, h)));
-        // The list's displacement check of the predicted positions, chunk by chunk as they
-        // are written (a list of another particle count is rebuilt anyway).
-        let mut tops = alloc::vec![(0.0, 0.0); n.div_ceil(chunk)];
-        let measure = self.list.particles() == n;
-        {
-            // Half kick, drift, free rotation; the state the forces are evaluated at has the
-            // velocities predicted with the old forces.
-            let (sys, f, rigid, list) = (&self.sys, &self.forces, &self.rigid, &self.list);
-            let (s, p) = (&mut self.state, &mut self.pred);
-            let (species, omega) = (&s.species, &s.omega);
-            let mut tasks: Vec<Task<'_>> = Vec::new();
-            let mut start = 0;
-            for (((((pos, vel), quat), spin), ((ppos, pquat), (pvel, pomega))), top) in s
-                .pos
-                .chunks_mut(chunk)
-                .zip(s.vel.chunks_mut(chunk))
-                .zip(s.quat.chunks_mut(chunk))
-                .zip(self.spin.chunks_mut(chunk))
-                .zip(p.chunks_mut(chunk))
-                .zip(tops.iter_mut())
-            {
-                let first = start;
-                start += pos.len();
-                tasks.push(Box::new(move || {
-                    // Translation one particle at a time (the boundary's wrap branches).
-                    for k in 0..pos.len() {
-                        let i = first + k;
-                        let dv = f.force[i] * rigid[species[i] as usize].h_over_m;
-                        let mut v = vel[k] + dv;
-                        pos[k] += v * dt;
-                        let _ = sys.boxx.wrap(&mut pos[k], &mut v);
-                        (vel[k], ppos[k], pvel[k]) = (v, pos[k], v + dv);
-                    }
-                    if measure {
-                        *top = list.largest_displacements(ppos, first, &sys.boxx);
-                    }
-                    // Rotation in lanes of particles, the rest one at a time.
-                    let kick = Kick { rigid, species, torque: &f.torque, first, h };
-                    let k = kick.rotate::<IntegratorLane>(0, dt, omega, quat, spin, pquat, pomega);
-                    kick.rotate::<Real>(k, dt, omega, quat, spin, pquat, pomega);
-                }));
-            }
-            self.backend.executor().run_tasks(&mut tasks);
-        }
-        let top = tops.into_iter().fold((0.0, 0.0), merge_largest);
+    /// forces of the new state valid. Its per-particle loops are [`Simulation::verlet_loop`];
+    /// with `fuse` (inside a batch of steps, when the next step will start) the second half
+    /// kick shares its loop with the next step's first half kick, drift and rotation, after
+    /// the next step's overlap guard and box strain are set as that step would set them. The
+    /// arithmetic of every particle is the same either way, so fusing changes no bits. Returns
+    /// the first particle whose position or velocities are not finite after the step, and
+    /// with the fusion the displacement measure of the next step's first half (`primed`: that
+    /// of this step's, done by the last step's loop).
+    fn verlet_step(
+        &mut self,
+        primed: Option<(Real, Real)>,
+        fuse: bool,
+    ) -> (Option<usize>, Option<(Real, Real)>) {
+        let top = match primed {
+            Some(top) => top,
+            None => self.verlet_loop(Halves::First).1,
+        };
         upkeep(&mut *self.backend, &self.sys, &self.pred, &mut self.list, Some(top));
         let which = self.totals_for(self.step + 1);
         self.totals = evaluate(
@@ -630,39 +613,96 @@ impl Simulation {
         );
         self.totals_complete = which == Totals::All;
         core::mem::swap(&mut self.forces, &mut self.pred_forces);
+        self.forces_valid = true;
+        // The next step would stop at its overlap guard before moving anything: then it is
+        // left to start on its own.
+        let fuse = fuse && check_overlap(&self.totals, self.step + 1).is_ok();
+        if fuse {
+            self.sys.boxx.set_strain(self.strain_at(self.step + 2));
+        }
+        let (bad, top) = self.verlet_loop(if fuse { Halves::Both } else { Halves::Second });
+        (bad, fuse.then_some(top))
+    }
+
+    /// The per-particle loops of velocity Verlet, as [`crate::executor::Executor::split`]
+    /// chunks through [`crate::executor::Executor::run_tasks`] (every particle's arithmetic is
+    /// the same for any split): the second half kick with the forces of the new state, checking
+    /// that each particle is finite after it, then the first half kick, drift and free
+    /// rotation of a step, which write the predicted state the forces are evaluated at.
+    /// Returns the first particle found not finite, and the two largest squared displacements
+    /// of the predicted positions for the list (`(0, 0)` without the first half, or for a
+    /// list of another particle count, which is rebuilt anyway).
+    fn verlet_loop(&mut self, halves: Halves) -> (Option<usize>, (Real, Real)) {
+        let n = self.state.len();
+        let (dt, h) = (self.dt, 0.5 * self.dt);
+        let chunk = n.div_ceil(self.backend.executor().split(n).max(1)).max(1);
+        let mut bad: Vec<Option<usize>> = alloc::vec![None; n.div_ceil(chunk)];
+        let mut tops = alloc::vec![(0.0, 0.0); n.div_ceil(chunk)];
+        let (second, first_half) = (halves != Halves::First, halves != Halves::Second);
+        // The loop writes every position, orientation and velocity of the predicted state;
+        // only its species (and lengths) must be those of the state.
+        if self.pred.len() != n || self.pred.species != self.state.species {
+            self.pred.clone_from(&self.state);
+        }
+        self.spin.resize(n, Vec3::zeros());
+        self.rigid.clear();
+        self.rigid.extend(self.sys.species.species.iter().map(|sp| Rigid::new(sp, h)));
+        let measure = self.list.particles() == n;
+        let (sys, f, rigid, list) = (&self.sys, &self.forces, &self.rigid, &self.list);
+        let (s, p) = (&mut self.state, &mut self.pred);
+        let species = &s.species;
+        let mut tasks: Vec<Task<'_>> = Vec::new();
+        let mut start = 0;
+        for ((((((pos, vel), quat), omega), spin), (ppos, pquat, pvel, pomega)), (top, bad)) in s
+            .pos
+            .chunks_mut(chunk)
+            .zip(s.vel.chunks_mut(chunk))
+            .zip(s.quat.chunks_mut(chunk))
+            .zip(s.omega.chunks_mut(chunk))
+            .zip(self.spin.chunks_mut(chunk))
+            .zip(p.chunks_mut(chunk).map(|((a, b), (c, d))| (a, b, c, d)))
+            .zip(tops.iter_mut().zip(bad.iter_mut()))
         {
-            // Second half kick with the new forces.
-            let (rigid, f, spin) = (&self.rigid, &self.forces, &self.spin);
-            let s = &mut self.state;
-            let (species, quat, pos) = (&s.species, &s.quat, &s.pos);
-            let mut tasks: Vec<Task<'_>> = Vec::new();
-            for (c, ((vel, omega), bad)) in s
-                .vel
-                .chunks_mut(chunk)
-                .zip(s.omega.chunks_mut(chunk))
-                .zip(bad.iter_mut())
-                .enumerate()
-            {
-                tasks.push(Box::new(move || {
-                    let first = c * chunk;
+            let first = start;
+            start += pos.len();
+            tasks.push(Box::new(move || {
+                let kick = Kick { rigid, species, torque: &f.torque, first, h };
+                if second {
+                    // Second half kick with the new forces.
                     for k in 0..vel.len() {
                         vel[k] += f.force[first + k] * rigid[species[first + k] as usize].h_over_m;
                     }
-                    let kick = Kick { rigid, species, torque: &f.torque, first, h };
                     let k = kick.spin::<IntegratorLane>(0, quat, spin, omega);
                     kick.spin::<Real>(k, quat, spin, omega);
                     for k in 0..vel.len() {
-                        let i = first + k;
-                        if bad.is_none() && !finite(&pos[i], &vel[k], &omega[k]) {
-                            *bad = Some(i);
+                        if bad.is_none() && !finite(&pos[k], &vel[k], &omega[k]) {
+                            *bad = Some(first + k);
                         }
                     }
-                }));
-            }
-            self.backend.executor().run_tasks(&mut tasks);
+                }
+                if first_half {
+                    // Half kick, drift, free rotation; the state the forces are evaluated at
+                    // has the velocities predicted with the old forces. Translation one
+                    // particle at a time (the boundary's wrap branches).
+                    for k in 0..pos.len() {
+                        let dv = f.force[first + k] * rigid[species[first + k] as usize].h_over_m;
+                        let mut v = vel[k] + dv;
+                        pos[k] += v * dt;
+                        let _ = sys.boxx.wrap(&mut pos[k], &mut v);
+                        (vel[k], ppos[k], pvel[k]) = (v, pos[k], v + dv);
+                    }
+                    if measure {
+                        *top = list.largest_displacements(ppos, first, &sys.boxx);
+                    }
+                    // Rotation in lanes of particles, the rest one at a time.
+                    let k = kick.rotate::<IntegratorLane>(0, dt, omega, quat, spin, pquat, pomega);
+                    kick.rotate::<Real>(k, dt, omega, quat, spin, pquat, pomega);
+                }
+            }));
         }
-        self.forces_valid = true;
-        bad.into_iter().flatten().next()
+        self.backend.executor().run_tasks(&mut tasks);
+        drop(tasks);
+        (bad.into_iter().flatten().next(), tops.into_iter().fold((0.0, 0.0), merge_largest))
     }
 
     /// Heun's method for overdamped dynamics (two force evaluations). The per-particle loops

@@ -271,8 +271,9 @@ fn a_sampling_schedule_changes_no_trajectory_and_no_scheduled_sample() {
     }
 }
 
-/// Contract of `Simulation::steps`: a batch of `k` steps (on one visit of the pool) gives the
-/// bits of `k` calls of `step`: the whole state, the list (its builds and every
+/// Contract of `Simulation::steps`: a batch of `k` steps (on one visit of the pool, each
+/// velocity-Verlet step's second half kick sharing its loop with the next step's first half)
+/// gives the bits of `k` calls of `step`: the whole state, the list (its builds and every
 /// pair's warm start) and the forces, for serial, rayon and rayon-simd (N = 1024: parallel
 /// loops from 2 threads), inertial CD and RD and overdamped RD, across list rebuilds inside a
 /// batch and a sampling schedule that switches the totals.
