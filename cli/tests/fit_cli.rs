@@ -171,6 +171,60 @@ fn relaxation_fit_recovers_a_power_law() {
     assert!(dir.join("tau.png").exists());
 }
 
+/// The seed's relaxation protocol on the command line: three realisations per density pool
+/// into one state each (mean tau, error of the mean from their 10 % scatter, not the runs'
+/// own 0.1 % errors), `--tau-min` fits only the states above it, and `--phi-j` holds phi_J
+/// (error 0) while beta is fitted back within three errors.
+#[test]
+fn relaxation_pools_realisations_and_follows_the_seed_rules() {
+    let dir = scratch("relax-pool");
+    let mut rng = Xoshiro256pp::new(11);
+    let mut text = header() + "\n";
+    let phis: Vec<f64> = (0..8).map(|k| 0.60 + 0.01 * k as f64).collect();
+    let truth = |phi: f64| 0.8 * (0.705 - phi).powf(-4.0);
+    for &phi in &phis {
+        for _ in 0..3 {
+            let t = truth(phi) * (1.0 + 0.1 * gauss(&mut rng));
+            let set = [("phi", phi), ("shear_rate", 2e-5), ("tau", t), ("tau_err", 1e-3 * t)];
+            text += &(row("relax", &set) + "\n");
+        }
+    }
+    let table = dir.join("table.csv");
+    std::fs::write(&table, text).unwrap();
+    let fit = |extra: &[&str]| {
+        let json = dir.join("tau.json");
+        let o = bin().arg("relaxation").arg(&table).arg("--json").arg(&json).args(extra).output();
+        let o = o.unwrap();
+        assert!(o.status.success(), "{extra:?}: {}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_slice::<serde_json::Value>(&std::fs::read(&json).unwrap()).unwrap()
+    };
+    let tau_min = truth(0.625);
+    let v = fit(&["--phi-j", "0.705", "--tau-min", &tau_min.to_string()]);
+    let states = v["states"].as_array().unwrap();
+    assert_eq!(states.len(), phis.len());
+    for s in states {
+        assert_eq!(s["realisations"], 3);
+        let (t, e) = (s["tau"].as_f64().unwrap(), s["tau_err"].as_f64().unwrap());
+        // The error of a mean of three with 10 % scatter: well above the runs' 0.1 %.
+        assert!(e > 0.01 * t && e < 0.25 * t, "tau {t} +- {e}");
+        assert_eq!(s["fitted"].as_bool().unwrap(), t > tau_min);
+    }
+    let fitted = states.iter().filter(|s| s["fitted"].as_bool().unwrap()).count();
+    assert_eq!(v["stats"]["points"].as_u64().unwrap() as usize, fitted);
+    assert!(fitted >= 4 && fitted < phis.len());
+    assert_eq!(v["stats"]["dof"].as_u64().unwrap() as usize, fitted - 2);
+    assert_eq!(
+        (v["phi_J"]["value"].as_f64(), v["phi_J"]["error"].as_f64()),
+        (Some(0.705), Some(0.0))
+    );
+    let (b, be) = (v["beta"]["value"].as_f64().unwrap(), v["beta"]["error"].as_f64().unwrap());
+    assert!((b - 4.0).abs() <= 3.0 * be, "beta {b} +- {be}");
+    // Without the rules every state is fitted and phi_J is free.
+    let all = fit(&[]);
+    assert_eq!(all["stats"]["points"].as_u64().unwrap() as usize, phis.len());
+    assert!(all["phi_J"]["error"].as_f64().unwrap() > 0.0);
+}
+
 /// `mapping` fits `eta_p = A (phi_J - phi + c E^w)^(-beta)` back from a synthetic table with
 /// points above phi_J; a start (`--c`, `--w-start`) that leaves a row outside the model's
 /// domain is a one-line error with exit code 2, the seed's figure values start it inside.

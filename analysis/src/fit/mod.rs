@@ -37,7 +37,7 @@
 //!   (physics.md correction 4).
 
 use nalgebra::{DMatrix, DVector};
-use spherojam_core::math::{Real, exp, ln};
+use spherojam_core::math::{Real, exp, ln, sqrt};
 
 /// Below this reciprocal condition number (smallest over largest singular value of the
 /// weighted Jacobian with unit-norm columns) a fit is [`FitError::Singular`].
@@ -652,11 +652,15 @@ pub fn mapping(points: &[MappingPoint], opts: &MappingOptions) -> Result<Mapping
 /// Options of [`relaxation`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RelaxationOptions {
-    /// Initial `phi_J`, above every kept `phi`. `None` (default): the best of a scan of
-    /// candidates above the largest `phi`, each with `ln A` and `beta` by linear least squares.
-    pub phi_j: Option<Real>,
+    /// `phi_J`, above every kept `phi`: fitted from a given start, or held (the seed reads
+    /// it off a plot and fits only `beta`). `None` (default): fitted, from the best of a scan
+    /// of candidates above the largest `phi`, each with `ln A` and `beta` by linear least
+    /// squares.
+    pub phi_j: Option<Param>,
     /// Points kept by packing fraction and shear rate.
     pub window: Window,
+    /// Only points with `tau > tau_min` are fitted (the seed's rule: `1e3`); default 0.
+    pub tau_min: Real,
     /// Resampling refits for the errors (default 100; at least 2).
     pub refits: usize,
     /// Seed of the resampling.
@@ -664,9 +668,15 @@ pub struct RelaxationOptions {
 }
 
 impl Default for RelaxationOptions {
-    /// Scanned `phi_J`, no window, 100 refits, seed 0.
+    /// Scanned `phi_J`, no window, every `tau`, 100 refits, seed 0.
     fn default() -> Self {
-        RelaxationOptions { phi_j: None, window: Window::default(), refits: 100, seed: 0 }
+        RelaxationOptions {
+            phi_j: None,
+            window: Window::default(),
+            tau_min: 0.0,
+            refits: 100,
+            seed: 0,
+        }
     }
 }
 
@@ -710,20 +720,30 @@ impl LogModel for PowerLawModel {
 /// Fits the divergence of the relaxation time (seed eqs. 1.4-1.5),
 /// `tau = A (phi_J - phi)^(-beta)`, with free `phi_J`, `A`, `beta`, weighted in log space;
 /// `y` of each [`Point`] is `tau`. Every row in the window needs finite `phi` and `y`, `y_err`
-/// `> 0`; the fitted `phi_J` is above every kept `phi`.
+/// `> 0`; the fitted `phi_J` is above every kept `phi`. Several realisations of one state
+/// are pooled first with [`pool_realisations`].
 pub fn relaxation(points: &[Point], opts: &RelaxationOptions) -> Result<PowerLawFit, FitError> {
     opts.window.check()?;
     check_resample(opts.refits)?;
+    if opts.tau_min.is_nan() || opts.tau_min < 0.0 {
+        return Err(FitError::BadOptions("tau_min must be >= 0"));
+    }
     let mut rows = Vec::new();
     for (row, pt) in points.iter().enumerate() {
         if opts.window.keeps(row, pt.phi, pt.gamma_dot, false)? {
             positive(row, "y", pt.y)?;
             positive(row, "y_err", pt.y_err)?;
-            rows.push(row);
+            if pt.y > opts.tau_min {
+                rows.push(row);
+            }
         }
     }
-    if rows.len() <= 3 {
-        return Err(FitError::TooFewPoints { points: rows.len(), params: 3 });
+    let free: &[usize] = match opts.phi_j {
+        Some(Param::Fixed(_)) => &[1, 2],
+        _ => &[0, 1, 2],
+    };
+    if rows.len() <= free.len() {
+        return Err(FitError::TooFewPoints { points: rows.len(), params: free.len() });
     }
     let model = PowerLawModel { phi: rows.iter().map(|&r| points[r].phi).collect() };
     let y: Vec<Real> = rows.iter().map(|&r| points[r].y).collect();
@@ -745,7 +765,7 @@ pub fn relaxation(points: &[Point], opts: &RelaxationOptions) -> Result<PowerLaw
         let rhs = DVector::from_fn(model.len(), |k, _| w[k] * ln(y[k]));
         linear_lstsq(design, &rhs)
     };
-    let phi_j0 = match opts.phi_j {
+    let phi_j0 = match opts.phi_j.map(Param::value) {
         Some(g) => {
             guess(g, "initial phi_J must be finite")?;
             if g <= phi_max {
@@ -770,13 +790,41 @@ pub fn relaxation(points: &[Point], opts: &RelaxationOptions) -> Result<PowerLaw
     let (ab, _) = linear(phi_j0).ok_or(FitError::Singular { rcond: 0.0 })?;
     let p = [phi_j0, ab[0], ab[1]];
     let resample = Resample { refits: opts.refits, seed: opts.seed };
-    let a = analyse(&model, &[0, 1, 2], &p, &y, &y_err, resample, &|p: &[Real]| vec![exp(p[1])])?;
+    let a = analyse(&model, free, &p, &y, &y_err, resample, &|p: &[Real]| vec![exp(p[1])])?;
     Ok(PowerLawFit {
         a: Estimate { value: a.derived[0], error: a.derived_err[0] },
         beta: est(&a, 2),
         phi_j: est(&a, 0),
         stats: stats(&a, rows),
     })
+}
+
+/// Pools the realisations of each state (equal `phi` and `gamma_dot`): a state with `n >= 2`
+/// of them becomes one point at their mean `y`, with the standard error of that mean from
+/// their scatter (`s / sqrt(n)`, `s` the sample standard deviation; each run's own `y_err`
+/// is not used, since it misses the scatter between realisations); a state with one keeps
+/// its point. Returns the states in order of first appearance, each with its number of
+/// realisations.
+pub fn pool_realisations(points: &[Point]) -> Vec<(Point, usize)> {
+    let mut states: Vec<(Point, Vec<Real>)> = Vec::new();
+    for pt in points {
+        match states.iter_mut().find(|(q, _)| q.phi == pt.phi && q.gamma_dot == pt.gamma_dot) {
+            Some((_, ys)) => ys.push(pt.y),
+            None => states.push((*pt, vec![pt.y])),
+        }
+    }
+    states
+        .into_iter()
+        .map(|(pt, ys)| {
+            let n = ys.len();
+            if n == 1 {
+                return (pt, 1);
+            }
+            let mean = ys.iter().sum::<Real>() / n as Real;
+            let var = ys.iter().map(|y| (y - mean) * (y - mean)).sum::<Real>() / (n - 1) as Real;
+            (Point { y: mean, y_err: sqrt(var / n as Real), ..pt }, n)
+        })
+        .collect()
 }
 
 #[cfg(test)]

@@ -261,10 +261,69 @@ fn relaxation_recovers_the_synthetic_truth() {
     within("phi_J", fit.phi_j, PHI_J, 2.0);
     assert!((0.6..=1.6).contains(&fit.stats.chi2_per_dof));
     // A given initial phi_J converges to the same fit.
-    let g =
-        relaxation(&pts, &RelaxationOptions { phi_j: Some(0.66), ..RelaxationOptions::default() })
-            .unwrap();
+    let g = relaxation(
+        &pts,
+        &RelaxationOptions { phi_j: Some(Param::Free(0.66)), ..Default::default() },
+    )
+    .unwrap();
     assert!((g.phi_j.value - fit.phi_j.value).abs() < 1e-7);
+}
+
+/// A held phi_J stays where it is put, with no error, and the other parameters are fitted
+/// at it: at the truth they recover the truth; at a wrong phi_J, beta moves and chi2 grows.
+#[test]
+fn relaxation_holds_a_fixed_phi_j() {
+    let pts = relaxation_table(31);
+    let at = |phi_j| {
+        relaxation(
+            &pts,
+            &RelaxationOptions { phi_j: Some(Param::Fixed(phi_j)), ..Default::default() },
+        )
+        .unwrap()
+    };
+    let fit = at(PHI_J);
+    assert_eq!((fit.phi_j.value, fit.phi_j.error), (PHI_J, 0.0));
+    within("A", fit.a, TA, 2.0);
+    within("beta", fit.beta, TBETA, 2.0);
+    assert_eq!(fit.stats.dof, pts.len() - 2);
+    let off = at(PHI_J + 0.02);
+    assert!(off.beta.value > TBETA + 5.0 * off.beta.error);
+    assert!(off.stats.chi2 > 4.0 * fit.stats.chi2);
+}
+
+/// The tau_min rule drops exactly the points with tau <= tau_min.
+#[test]
+fn relaxation_fits_only_taus_above_tau_min() {
+    let pts = relaxation_table(31);
+    let cut = pts[10].y;
+    let fit = relaxation(&pts, &RelaxationOptions { tau_min: cut, ..Default::default() }).unwrap();
+    assert_eq!(fit.stats.points, pts.iter().filter(|p| p.y > cut).count());
+    assert_eq!(fit.stats.points, 14);
+    within("beta", fit.beta, TBETA, 3.0);
+    let bad = RelaxationOptions { tau_min: -1.0, ..Default::default() };
+    assert!(matches!(relaxation(&pts, &bad), Err(FitError::BadOptions(_))));
+}
+
+/// Pooling: states group by equal phi and shear rate in order of first appearance; a
+/// state's mean and its error from the scatter (s / sqrt(n)); a lone run keeps its point.
+#[test]
+fn pooled_realisations_have_the_mean_and_the_error_of_the_mean() {
+    let pt = |phi, gamma_dot, y| Point { phi, gamma_dot, y, y_err: 1e-3 };
+    let pooled = pool_realisations(&[
+        pt(0.66, 2e-5, 1.0e3),
+        pt(0.67, 2e-5, 3.0e3),
+        pt(0.66, 2e-5, 1.6e3),
+        pt(0.66, 1e-5, 9.0e2),
+        pt(0.66, 2e-5, 1.3e3),
+    ]);
+    assert_eq!(pooled.len(), 3);
+    let (p, n) = pooled[0];
+    assert_eq!((p.phi, p.gamma_dot, n), (0.66, 2e-5, 3));
+    assert!((p.y - 1.3e3).abs() < 1e-9);
+    // s = 300 (deviations -300, 300, 0), so s / sqrt(3).
+    assert!((p.y_err - 300.0 / 3f64.sqrt()).abs() < 1e-9);
+    assert_eq!(pooled[1], (pt(0.67, 2e-5, 3.0e3), 1));
+    assert_eq!(pooled[2], (pt(0.66, 1e-5, 9.0e2), 1));
 }
 
 #[test]
@@ -389,7 +448,10 @@ fn bad_windows_and_options_are_errors() {
 fn bad_initial_guesses_are_errors() {
     let r = relaxation_table(1);
     assert_eq!(
-        relaxation(&r, &RelaxationOptions { phi_j: Some(0.62), ..RelaxationOptions::default() }),
+        relaxation(
+            &r,
+            &RelaxationOptions { phi_j: Some(Param::Free(0.62)), ..RelaxationOptions::default() }
+        ),
         Err(FitError::BadInitialGuess { row: 24 })
     );
     let m = mapping_table(1);

@@ -4,7 +4,7 @@ use super::{FitArgs, est, fit_err, line, stats_json, write_json};
 use crate::error::CliError;
 use crate::plot::{PlotSpec, Series, SeriesStyle, render};
 use serde_json::json;
-use spherojam_analysis::fit::{Point, RelaxationOptions, relaxation};
+use spherojam_analysis::fit::{Param, Point, RelaxationOptions, pool_realisations, relaxation};
 use spherojam_io::table::{LastLine, TIMESERIES, Table, TimeSeries};
 use std::path::{Path, PathBuf};
 
@@ -13,9 +13,12 @@ use std::path::{Path, PathBuf};
 pub struct RelaxationArgs {
     #[command(flatten)]
     pub fit: FitArgs,
-    /// Hold phi_J fixed at this value; free otherwise.
+    /// Hold phi_J fixed at this value (the seed reads it off a plot); fitted otherwise.
     #[arg(long = "phi-j")]
     pub phi_j: Option<f64>,
+    /// Fit only the densities whose (mean) tau exceeds this [t0] (the seed's rule: 1e3).
+    #[arg(long = "tau-min", default_value_t = 0.0)]
+    pub tau_min: f64,
     /// Also plot ln p(t) of every relax run of the table here.
     #[arg(long = "plot-decays")]
     pub plot_decays: Option<PathBuf>,
@@ -47,13 +50,17 @@ pub fn run_relaxation(a: &RelaxationArgs) -> Result<(), CliError> {
         .iter()
         .map(|&r| Point { phi: phi[r], gamma_dot: g[r], y: tau[r], y_err: te[r] })
         .collect();
+    // Several realisations of a state become one point, with the error of their mean.
+    let pooled = pool_realisations(&points);
+    let states: Vec<Point> = pooled.iter().map(|(p, _)| *p).collect();
     let opts = RelaxationOptions {
-        phi_j: a.phi_j,
+        phi_j: a.phi_j.map(Param::Fixed),
         window: a.fit.window()?,
+        tau_min: a.tau_min,
         refits: a.fit.refits,
         seed: a.fit.seed,
     };
-    let f = relaxation(&points, &opts).map_err(fit_err)?;
+    let f = relaxation(&states, &opts).map_err(fit_err)?;
     let mut report = String::from("relaxation time: tau = A (phi_J - phi)^(-beta)\n");
     for (n, v) in [("A", &f.a), ("beta", &f.beta), ("phi_J", &f.phi_j)] {
         report += &line(n, v);
@@ -67,10 +74,29 @@ pub fn run_relaxation(a: &RelaxationArgs) -> Result<(), CliError> {
         report +=
             &format!("{:<10} {:<14.6e} {:<14.6e} {:.3}\n", phi[r], tau[r], td[r], tau[r] / td[r]);
     }
+    let multi = pooled.iter().any(|(_, n)| *n > 1);
+    if multi {
+        report += "states (realisations pooled: mean tau, error of the mean from their scatter)\n";
+        report += "phi        gamma_dot  runs  tau            tau_err        fitted\n";
+        for (k, (p, n)) in pooled.iter().enumerate() {
+            let used = f.stats.rows.contains(&k);
+            report += &format!(
+                "{:<10} {:<10} {:<5} {:<14.6e} {:<14.6e} {}\n",
+                p.phi,
+                p.gamma_dot,
+                n,
+                p.y,
+                p.y_err,
+                if used { "yes" } else { "no" }
+            );
+        }
+    }
     print!("{report}");
     write_json(
         &a.fit.json,
         &json!({"A": est(&f.a), "beta": est(&f.beta), "phi_J": est(&f.phi_j), "stats": stats_json(&f.stats),
+                "tau_min": a.tau_min, "phi_J_fixed": a.phi_j.is_some(),
+                "states": pooled.iter().enumerate().map(|(k, (p, n))| json!({"phi": p.phi, "shear_rate": p.gamma_dot, "realisations": n, "tau": p.y, "tau_err": p.y_err, "fitted": f.stats.rows.contains(&k)})).collect::<Vec<_>>(),
                 "runs": rows.iter().map(|&r| json!({"phi": phi[r], "tau": tau[r], "tau_err": te[r], "tau_diss": td[r], "tau_diss_err": tde[r]})).collect::<Vec<_>>()}),
     )?;
     if let Some(p) = &a.fit.plot {
@@ -110,7 +136,17 @@ pub fn run_relaxation(a: &RelaxationArgs) -> Result<(), CliError> {
                 y_label: "tau [t0]".into(),
                 log_x: true,
                 log_y: true,
-                series: vec![taus, diss, curve],
+                series: if multi {
+                    let means = Series {
+                        label: "tau, mean of realisations".into(),
+                        points: states.iter().map(|p| (f.phi_j.value - p.phi, p.y)).collect(),
+                        errors: Some(states.iter().map(|p| p.y_err).collect()),
+                        style: SeriesStyle::Points,
+                    };
+                    vec![taus, means, diss, curve]
+                } else {
+                    vec![taus, diss, curve]
+                },
             },
             p,
         )?;
