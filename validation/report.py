@@ -23,15 +23,27 @@ TABLES = os.path.join(HERE, f"tables-{mode}")
 rebuild = os.path.abspath(out) == os.path.abspath(TABLES)
 # What the report reads out of run directories, by key: computed here, or read back from the
 # committed tables when rebuilding.
-derived = {}
-if rebuild:
-    with open(os.path.join(TABLES, "derived.json")) as f:
-        derived = json.load(f)
+# The values saved with the tables: all of them when rebuilding; after `run.sh --stage NAME`
+# (which copies derived.json into the out directory) those of the stages not rerun, whose run
+# directories are absent. Only the values this report uses are saved again.
+derived, saved = {}, {}
+_saved = os.path.join(TABLES if rebuild else out, "derived.json")
+if rebuild or os.path.exists(_saved):
+    with open(_saved) as f:
+        saved = json.load(f)
 
 
 def derive(key, compute):
     if key not in derived:
-        derived[key] = compute()
+        if rebuild:
+            derived[key] = saved[key]
+        else:
+            try:
+                derived[key] = compute()
+            except OSError:
+                if key not in saved:
+                    raise
+                derived[key] = saved[key]
     return derived[key]
 
 # (check, quantity, expected, measured, distance, passed, gating). A gating check tests the
@@ -204,10 +216,28 @@ for a in sorted({r["alpha"] for r in sc if r["alpha"] != 1.0}):
 PHI_MIN_RELAX = 0.62
 rl = sorted(table("relax"), key=lambda r: r["phi"])
 rl = [r for r in rl if r["phi"] >= PHI_MIN_RELAX - 1e-9]
-taus = [(r["phi"], r["tau"], r["tau_err"]) for r in rl]
-for phi, t, e in taus:
+
+
+def pooled(rs, q):
+    """The realisations of each density: (phi, n, mean q, its error), the error of the mean
+    from their scatter for n >= 2, else the run's own error (as `spherojam relaxation`)."""
+    out_ = []
+    for phi in sorted({r["phi"] for r in rs}):
+        v = [r[q] for r in rs if r["phi"] == phi]
+        m = sum(v) / len(v)
+        if len(v) == 1:
+            e = next(r[q + "_err"] for r in rs if r["phi"] == phi)
+        else:
+            e = math.sqrt(sum((x - m) ** 2 for x in v) / (len(v) - 1) / len(v))
+        out_.append((phi, len(v), m, e))
+    return out_
+
+
+taus = pooled(rl, "tau")
+for phi, n, t, e in taus:
     if abs(phi - 0.675) < 1e-9:
-        compare("6 relaxation", f"tau at phi = {phi}", SEED["tau(0.675)"], (t, e))
+        how_tau = "one run: its slope error" if n == 1 else f"mean of {n} realisations, error of the mean"
+        compare("6 relaxation", f"tau at phi = {phi} ({how_tau})", SEED["tau(0.675)"], (t, e))
 
 
 def decay(run_dir):
@@ -254,15 +284,28 @@ for r in rl if not quick else []:
         continue
     add("6 relaxation", f"ln p linear at phi = {r['phi']}", ">= 2 decades, R^2 >= 0.98", f"{dec:.2f} decades, R^2 {r2:.4f}, rms {rms:.3f}", dec >= 2.0 and r2 >= 0.98)
 rp = os.path.join(out, "relaxation.json")
+# With one run per density, a tau's error is its decay's slope error, which ignores the scatter
+# between runs: the fit's errors are then scaled by sqrt(chi2/dof). Pooled realisations carry
+# the scatter in their errors, unscaled.
+single = any(n == 1 for _, n, _, _ in taus)
+scaled = " (errors x sqrt(chi2/dof))" if single else ""
 if os.path.exists(rp):
     with open(rp) as f:
         r = json.load(f)
-    # One decay's slope error ignores the scatter between runs: errors scaled by sqrt(chi2/dof).
-    s6 = math.sqrt(max(r["stats"]["chi2_per_dof"], 1.0))
-    compare("6 relaxation", "tau fit phi_J (errors x sqrt(chi2/dof))", SEED["phi_J relax(1.2)"], (r["phi_J"]["value"], s6 * r["phi_J"]["error"]))
-    compare("6 relaxation", "tau fit beta (errors x sqrt(chi2/dof))", SEED["beta relax(1.2)"], (r["beta"]["value"], s6 * r["beta"]["error"]))
+    s6 = math.sqrt(max(r["stats"]["chi2_per_dof"], 1.0)) if single else 1.0
+    compare("6 relaxation", f"tau fit phi_J{scaled}", SEED["phi_J relax(1.2)"], (r["phi_J"]["value"], s6 * r["phi_J"]["error"]))
+    compare("6 relaxation", f"tau fit beta, phi_J free{scaled}", SEED["beta relax(1.2)"], (r["beta"]["value"], s6 * r["beta"]["error"]))
 elif not quick or len(taus) > 3:
     add("6 relaxation", "fit tau = A (phi_J - phi)^-beta", "converged", "fit failed", False)
+# As the seed fitted it: beta with phi_J held at its graphical 0.705 (full mode).
+rh = os.path.join(out, "relaxation-held.json")
+if os.path.exists(rh):
+    with open(rh) as f:
+        r = json.load(f)
+    s6 = math.sqrt(max(r["stats"]["chi2_per_dof"], 1.0)) if single else 1.0
+    compare("6 relaxation", f"tau fit beta, phi_J held at 0.705{scaled}", SEED["beta relax(1.2)"], (r["beta"]["value"], s6 * r["beta"]["error"]))
+elif os.path.exists(os.path.join(out, "relaxation-held.failed")):
+    add("6 relaxation", "fit tau = A (0.705 - phi)^-beta", "converged", "fit failed", False)
 
 # 7. Elastic dominance.
 pmin, gmax = (0.64, 3e-3) if quick else (0.59, 1e-4)
@@ -316,16 +359,6 @@ with open(os.path.join(out, "commands.tsv")) as f:
         else:
             cmds.append((name, float(secs), cmd, commit if worked else ""))
 total = sum(c[1] for c in cmds)
-# Every invocation of run.sh runs the exact checks first: their rows count the invocations.
-with open(os.path.join(out, "commands.tsv")) as f:
-    rows_tsv = [l.rstrip("\n").split("\t") for l in f if l.strip()]
-invocations = sum(1 for r in rows_tsv if r[0] == "exact")
-commits = sorted({r[3] for r in rows_tsv if len(r) > 3 and r[3]})
-if invocations == 1:
-    how = f"in one invocation of run.sh from an empty `validation/out/{mode}/`"
-else:
-    how = f"over {invocations} invocations of run.sh (each resumed the sweeps)"
-how += f", binary built from commit {', '.join(commits) or 'unknown'}"
 
 
 def machine():
@@ -335,6 +368,28 @@ def machine():
     except (OSError, StopIteration):
         model = "an unknown CPU"
     return f"{os.cpu_count()} cores of {model}"
+
+
+# Every invocation of run.sh runs the exact checks first: their rows count the invocations.
+with open(os.path.join(out, "commands.tsv")) as f:
+    rows_tsv = [l.rstrip("\n").split("\t") for l in f if l.strip()]
+invocations = sum(1 for r in rows_tsv if r[0] == "exact")
+# Rows up to the first stage rerun alone (`run.sh --stage`) are those of the whole suite.
+first_stage = next((k for k, r in enumerate(rows_tsv) if r[0].startswith("stage-")), len(rows_tsv))
+commits = sorted({r[3] for r in rows_tsv[:first_stage] if len(r) > 3 and r[3]})
+if invocations == 1:
+    how = f"in one invocation of run.sh from an empty `validation/out/{mode}/`"
+else:
+    how = f"over {invocations} invocations of run.sh (each resumed the sweeps)"
+how += f", binary built from commit {', '.join(commits) or 'unknown'}"
+# Stages rerun alone later (`run.sh --stage NAME`), each with its commit and machine (the
+# machine of the whole suite is the one saved with its tables).
+for r in rows_tsv:
+    if r[0].startswith("stage-"):
+        on = derive(f"machine {r[0]}", machine)
+        how += f"; stage {r[0][6:]} rerun alone (`{r[2]}`, commit {r[3] if len(r) > 3 else 'unknown'}, on {on})"
+suite_machine = saved["machine"] if first_stage < len(rows_tsv) and "machine" in saved else derive("machine", machine)
+derived["machine"] = suite_machine
 failed = [r for r in rows if not r[5]]
 failed_gating = [r for r in failed if r[6]]
 lines = [
@@ -342,7 +397,7 @@ lines = [
     "",
     f"Run with `validation/run.sh{' --quick' if quick else ''}`; {len(rows)} checks, {len(failed)} failed "
     f"({len(failed_gating)} of the {sum(1 for r in rows if r[6])} engine checks, {len(failed) - len(failed_gating)} of the "
-    f"{sum(1 for r in rows if not r[6])} physics comparisons); total wall time {total:.0f} s ({total / 60:.0f} min) on {derive('machine', machine)}, {how}.",
+    f"{sum(1 for r in rows if not r[6])} physics comparisons); total wall time {total:.0f} s ({total / 60:.0f} min) on {suite_machine}, {how}.",
     "",
     f"Each comparison passes when the measured value lies within {K:g} combined standard errors of the expected one",
     "(the column `distance`); engine checks (`engine`) test exact theory or exact invariances and fail the suite;",
@@ -438,22 +493,36 @@ if not quick:
                      "1e-5..1e-4, order 5, |X| < 0.4) is run in validation/seed-protocol/.")
     if rx and rl:
         pj, b, st = rx["phi_J"], rx["beta"], rx["stats"]
-        scale = math.sqrt(max(st["chi2_per_dof"], 1.0))
+        scale = math.sqrt(max(st["chi2_per_dof"], 1.0)) if single else 1.0
         ej, eb = pj["error"] * scale, b["error"] * scale
         ns = sorted({int(r["n"]) for r in rl})
         rates = sorted({r["shear_rate"] for r in rl})
         with open(os.path.join(out, "relax.toml")) as f:
-            strain = next((l.split("=")[1].strip() for l in f if l.startswith("strain")), "?")
+            spec_lines = f.read().splitlines()
+        strain = next((l.split("=")[1].strip() for l in spec_lines if l.startswith("strain")), "?")
+        floor = next((l.split("=")[1].strip() for l in spec_lines if l.startswith("fit_p_min")), "1e-8")
         phis = [r["phi"] for r in rl]
+        reals = sorted({n for _, n, _, _ in taus})
+        rule = f"tau > {rx['tau_min']:g}" if rx.get("tau_min") else f"phi >= {PHI_MIN_RELAX}"
+        held = load("relaxation-held.json")
         lines.append(f"* **Relaxation, alpha = 1.2** (N = {', '.join(map(str, ns))}, pre-shear at {', '.join(f'{g:g}' for g in rates)} "
-                     f"to strain {strain}, {min(phis)} <= phi <= {max(phis)}, one run per density): phi_J = "
-                     f"{pj['value']:.4f}, beta = {b['value']:.2f}. Each tau's error is that of one decay's slope and ignores the scatter "
-                     f"between runs, so chi2/dof = {st['chi2_per_dof']:.3g}; scaled by sqrt(chi2/dof) the errors are {ej:.2g} and {eb:.2g}: "
-                     f"{apart(pj['value'], ej, 0.705):.1f} and {apart(b['value'], eb, 4.16):.1f} errors from the seed's graphical 0.705 and 4.16. "
-                     "The seed relaxes N = 16384 and reads phi_J and beta off a log-log plot; tau depends on the pre-shear rate (the seed's "
-                     "section 1.1.3: it grows with it) and on the system size near phi_J, and our densest point (0.675) weighs most in the fit.")
+                     f"to strain {strain}, {min(phis)} <= phi <= {max(phis)}, {'/'.join(map(str, reals))} realisation(s) per density, "
+                     f"tau from ln p over {floor} < p < 1e-4, densities fitted: {rule}): phi_J = {pj['value']:.4f} ± {ej:.2g}, "
+                     f"beta = {b['value']:.2f} ± {eb:.2g}, chi2/dof {st['chi2_per_dof']:.3g} ({st['dof']} dof)"
+                     + (", errors scaled by sqrt(chi2/dof) since one run's slope error ignores the scatter between runs" if single and scale > 1 else "")
+                     + f": {apart(pj['value'], math.hypot(ej, 0.002), 0.705):.1f} and {apart(b['value'], math.hypot(eb, 0.004), 4.16):.1f} "
+                     "combined errors from the seed's graphical 0.705 and 4.16"
+                     + (f"; with phi_J held at 0.705, as the seed fitted, beta = {held['beta']['value']:.2f} ± {held['beta']['error'] * (math.sqrt(max(held['stats']['chi2_per_dof'], 1.0)) if single else 1.0):.2g} "
+                        f"(chi2/dof {held['stats']['chi2_per_dof']:.3g})" if held else "")
+                     + ". The seed relaxes N = 16384 and reads phi_J off a log-log plot; tau depends on the pre-shear rate (the seed's "
+                     "section 1.1.3: it grows with it) and on the system size near phi_J.")
+        tds = {phi: (m, e) for phi, _, m, e in pooled(rl, "tau_diss")}
+        lines += ["", "  | phi | runs | tau | tau_diss = 2E/(sigma gamma_dot) | tau / tau_diss |", "  | --- | --- | --- | --- | --- |"]
+        for phi, n, t, e in taus:
+            d, de = tds[phi]
+            lines.append(f"  | {phi} | {n} | {t:.4g} ± {e:.2g} | {d:.4g} ± {de:.2g} | {t / d:.2f} |")
     lines += ["", "The seed's numbers and their errors are those of validation/seed-figures.md, so the distances are in",
-              "combined errors. Below phi = 0.62 the relaxation is gas-like (tau falls as phi grows), so the relaxation fit starts there."]
+              "combined errors. Below phi = 0.62 the relaxation is gas-like (tau falls as phi grows), so no relaxation fit starts below it."]
 report = os.path.join(HERE, f"report{'-quick' if quick else ''}.md")
 with open(report, "w") as f:
     f.write("\n".join(lines) + "\n")
