@@ -431,7 +431,12 @@ LEARNED = {
     "p_el / p": "p_el / p exceeds 1 by a few tenths of a percent (the dissipative pressure is negative)"
     + (" at the quick rates (up to 3e-3)." if quick else ", also at the seed's rates: 1.003-1.005 at phi = 0.60 for every "
        "rate from 2.5e-5 to 1e-4 and both axis conventions in validation/conventions; the seed's 'within 0.1 %' is a "
-       "reading of its figure 3, so the gap may be the reading's; not yet understood."),
+       "reading of its figure 3, so the gap may be the reading's. The excess grows with the asphericity and falls "
+       "above jamming (this suite's scaling table at 1e-4, phi = 0.60: spheres 0.99997, alpha = 1.1 1.0002, alpha = 1.3 "
+       "1.0037; alpha = 1.3 from 1.0037 at 0.60 to 1.0001 at 0.74). A reason that fits: with contact damping, one "
+       "contact's dissipative virial integrates over its life to -k_d times the integral of delta d(r.n)/dt (delta the "
+       "overlap, zero at both ends), which vanishes for spheres (r.n = sigma - delta) and is negative for ellipsoids "
+       "whose r.n grows, on average, while they overlap, as their orientations turn; not yet measured."),
     "collapse": "the collapse over one decade of rates does not pin phi_J for prolates (refits with other orders move it by 0.03).",
 }
 notes = []
