@@ -433,10 +433,10 @@ LEARNED = {
        "rate from 2.5e-5 to 1e-4 and both axis conventions in validation/conventions; the seed's 'within 0.1 %' is a "
        "reading of its figure 3, so the gap may be the reading's. The excess grows with the asphericity and falls "
        "above jamming (this suite's scaling table at 1e-4, phi = 0.60: spheres 0.99997, alpha = 1.1 1.0002, alpha = 1.3 "
-       "1.0037; alpha = 1.3 from 1.0037 at 0.60 to 1.0001 at 0.74). A reason that fits: with contact damping, one "
-       "contact's dissipative virial integrates over its life to -k_d times the integral of delta d(r.n)/dt (delta the "
-       "overlap, zero at both ends), which vanishes for spheres (r.n = sigma - delta) and is negative for ellipsoids "
-       "whose r.n grows, on average, while they overlap, as their orientations turn; not yet measured."),
+       "1.0037; alpha = 1.3 from 1.0037 at 0.60 to 1.0001 at 0.74). It does not grow with the contact damping: "
+       "+0.0029, +0.0041, +0.0035 (errors 0.0005-0.0007) at k_d = 0.25, 0.5, 1.0, four seeds each, while spheres stay "
+       "at or below 1 (validation/conventions/README.md); so it belongs to the shape, and the reason first offered (a "
+       "contact's dissipative virial growing in proportion to k_d for ellipsoids) is refuted; not yet understood."),
     "collapse": "the collapse over one decade of rates does not pin phi_J for prolates (refits with other orders move it by 0.03).",
 }
 notes = []

@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """Compares the convention experiments' contact numbers with the seed's z(phi) curves.
 
-usage: compare.py DIR  (DIR holds prolate.csv, oblate-0.9.csv, oblate-0.8.csv from
-`spherojam collect`); prints Markdown tables. Each z is the mean over seeds, its error the
+usage: compare.py DIR  (DIR holds prolate.csv, oblate-0.9.csv, oblate-0.8.csv and the other
+tables from `spherojam collect`); prints Markdown tables. Each z is the mean over seeds, its error the
 larger of the standard error over seeds and the mean block error; the seed's values are those of
 validation/seed-figures.md section 3 (gamma_dot = 5e-5), with half their band (or the reading
 error, 0.05) as error. Distances are in combined errors.
@@ -114,6 +114,22 @@ def main():
         out += ["### alpha = 1.3 at gamma_dot = 5e-5, all seeds: mean (standard error over seeds) against the seed", "",
                 "| convention | quantity | seeds | mean | median | seed | distance |",
                 "| --- | --- | --- | --- | --- | --- | --- |"] + lines + [""]
+    # The damping experiment (damping-KD.toml): p_el / p - 1 against k_d, mean over seeds.
+    lines = []
+    for kd in ("0.25", "0.5", "1.0"):
+        f = os.path.join(d, f"damping-{kd}.csv")
+        if not os.path.exists(f):
+            continue
+        rs = rows(f)
+        for a in sorted({r["alpha"] for r in rs}):
+            v = [r["p_el_over_p"] - 1 for r in rs if r["alpha"] == a]
+            m = sum(v) / len(v)
+            sem = math.sqrt(sum((x - m) ** 2 for x in v) / (len(v) - 1) / len(v))
+            lines.append(f"| {kd} | {a:g} | {len(v)} | {m:+.5f} ± {sem:.5f} | {max(v):+.5f} |")
+    if lines:
+        out += ["### p_el / p - 1 against the contact damping k_d (phi = 0.60, gamma_dot = 1e-4, N = 64)", "",
+                "| k_d | alpha | seeds | p_el / p - 1 (standard error over seeds) | largest |",
+                "| --- | --- | --- | --- | --- |"] + lines + [""]
     print("\n".join(out))
 
 
