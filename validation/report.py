@@ -275,14 +275,19 @@ def decay(run_dir):
 # one straight line explaining at least 98% of the variance of ln p over all of them (near
 # p ~ 1e-8 the decay is punctuated by rearrangements that kick p up by a factor ~2, which
 # dominate the rms, so the rms is reported but not thresholded).
+def seed_of(r):
+    """`, seed K` where several runs share the density of `r`."""
+    return f", seed {int(r['seed'])}" if sum(1 for q in rl if q["phi"] == r["phi"]) > 1 else ""
+
+
 for r in rl if not quick else []:
     try:
         # The run directory is relative to the repository root, where run.sh runs this.
         dec, rms, r2 = derive(f"decay {r['dir']}", lambda: decay(r["dir"]))
     except OSError as e:
-        add("6 relaxation", f"ln p linear at phi = {r['phi']}", ">= 2 decades, R^2 >= 0.98", f"unreadable: {e}", False)
+        add("6 relaxation", f"ln p linear at phi = {r['phi']}{seed_of(r)}", ">= 2 decades, R^2 >= 0.98", f"unreadable: {e}", False)
         continue
-    add("6 relaxation", f"ln p linear at phi = {r['phi']}", ">= 2 decades, R^2 >= 0.98", f"{dec:.2f} decades, R^2 {r2:.4f}, rms {rms:.3f}", dec >= 2.0 and r2 >= 0.98)
+    add("6 relaxation", f"ln p linear at phi = {r['phi']}{seed_of(r)}", ">= 2 decades, R^2 >= 0.98", f"{dec:.2f} decades, R^2 {r2:.4f}, rms {rms:.3f}", dec >= 2.0 and r2 >= 0.98)
 rp = os.path.join(out, "relaxation.json")
 # With one run per density, a tau's error is its decay's slope error, which ignores the scatter
 # between runs: the fit's errors are then scaled by sqrt(chi2/dof). Pooled realisations carry
@@ -384,10 +389,14 @@ else:
 how += f", binary built from commit {', '.join(commits) or 'unknown'}"
 # Stages rerun alone later (`run.sh --stage NAME`), each with its commit and machine (the
 # machine of the whole suite is the one saved with its tables).
-for r in rows_tsv:
+for k, r in enumerate(rows_tsv):
     if r[0].startswith("stage-"):
         on = derive(f"machine {r[0]}", machine)
-        how += f"; stage {r[0][6:]} rerun alone (`{r[2]}`, commit {r[3] if len(r) > 3 else 'unknown'}, on {on})"
+        # The commits of the rows that did the stage's work (a sweep row that found its points
+        # done did none).
+        nxt = next((j for j in range(k + 1, len(rows_tsv)) if rows_tsv[j][0].startswith("stage-")), len(rows_tsv))
+        sc = sorted({q[3] for q in rows_tsv[k:nxt] if len(q) > 3 and q[3] and (q[0] not in SWEEPS or float(q[1]) >= 1.0)})
+        how += f"; stage {r[0][6:]} rerun alone (`{r[2]}`, commit {', '.join(sc) or 'unknown'}, on {on})"
 suite_machine = saved["machine"] if first_stage < len(rows_tsv) and "machine" in saved else derive("machine", machine)
 derived["machine"] = suite_machine
 failed = [r for r in rows if not r[5]]
@@ -521,11 +530,17 @@ if not quick:
                         f"(chi2/dof {held['stats']['chi2_per_dof']:.3g})" if held else "")
                      + ". The seed relaxes N = 16384 and reads phi_J off a log-log plot; tau depends on the pre-shear rate (the seed's "
                      "section 1.1.3: it grows with it) and on the system size near phi_J.")
+        if ej > 0.01:
+            lines.append(f"  The free fit's phi_J carries an error of {ej:.2g}: {len(taus)} densities over "
+                         f"{max(phis) - min(phis):.3g} in phi do not pin it, so its pass says little; the held fit is the seed's procedure.")
         tds = {phi: (m, e) for phi, _, m, e in pooled(rl, "tau_diss")}
         lines += ["", "  | phi | runs | tau | tau_diss = 2E/(sigma gamma_dot) | tau / tau_diss |", "  | --- | --- | --- | --- | --- |"]
         for phi, n, t, e in taus:
             d, de = tds[phi]
             lines.append(f"  | {phi} | {n} | {t:.4g} ± {e:.2g} | {d:.4g} ± {de:.2g} | {t / d:.2f} |")
+        ratios = [t / tds[phi][0] for phi, _, t, _ in taus]
+        lines += ["", f"  tau / tau_diss runs from {min(ratios):.2f} to {max(ratios):.2f}; the seed (section 1.1.3, after Olsson) expects "
+                  "the two to behave the same near phi_J only as the pre-shear rate goes to 0."]
     lines += ["", "The seed's numbers and their errors are those of validation/seed-figures.md, so the distances are in",
               "combined errors. Below phi = 0.62 the relaxation is gas-like (tau falls as phi grows), so no relaxation fit starts below it."]
 report = os.path.join(HERE, f"report{'-quick' if quick else ''}.md")
