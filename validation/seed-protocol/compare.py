@@ -68,7 +68,24 @@ def collapse(path, a):
     return ["| check | seed | this engine | distance | result |", "| --- | --- | --- | --- | --- |",
             line(f"phi_J, alpha = {a}", e[0], e[1], pj["value"], pj["error"]),
             line(f"beta, alpha = {a}", e[2], e[3], b["value"], b["error"]),
-            "", f"chi2/dof {st['chi2_per_dof']:.2f}, {st['points']} points."]
+            "", f"chi2/dof {st['chi2_per_dof']:.2f}, {st['points']} points; {qh(c, a)}."]
+
+
+# The seed's q and h, where it gives them (the figure label of alpha = 1.3, seed-figures.md 1).
+QH = {"1.3": (0.20, 0.01, -0.20, 0.005)}
+
+
+def qh(c, a):
+    """The fit's q and h, against the seed's where it gives them (reported, not checked)."""
+    q, h = c["q"], c["h"]
+    text = f"q = {q['value']:.3f} ± {q['error']:.3f}, h = {h['value']:.3f} ± {h['error']:.3f}"
+    if a in QH:
+        sq, sqe, sh, she = QH[a]
+        text += (f" (the seed's figure label: q = {sq} ± {sqe}, h = {sh} ± {she}; "
+                 f"{abs(q['value'] - sq) / math.hypot(q['error'], sqe):.1f} and {abs(h['value'] - sh) / math.hypot(h['error'], she):.1f} combined errors)")
+    else:
+        text += " (the seed gives none)"
+    return text
 
 
 # The seed's mapping at alpha = 1.3 (seed-figures.md section 2): phi_J and beta with errors; c and
@@ -193,7 +210,7 @@ def main():
             db = abs(b["value"] - e[2]) / math.hypot(b["error"], e[3])
             out += [f"Diagnostic (not the seed's protocol: the same fit without the |X| window, collapse-{name}-nowindow.args): "
                     f"phi_J = {pj['value']:.4f} ± {pj['error']:.4f}, beta = {b['value']:.2f} ± {b['error']:.2f} "
-                    f"({dj:.1f} and {db:.1f} combined errors from the seed's), chi2/dof {st['chi2_per_dof']:.2f}, {st['points']} points.", ""]
+                    f"({dj:.1f} and {db:.1f} combined errors from the seed's), chi2/dof {st['chi2_per_dof']:.2f}, {st['points']} points; {qh(c, a)}.", ""]
     if os.path.exists(os.path.join(d, "mapping-1.3.json")):
         out += ["### Soft-to-hard mapping, alpha = 1.3 (seed-figures.md section 2)", ""] + mapping(os.path.join(d, "mapping-1.3.json")) + [""]
     if os.path.exists(os.path.join(d, "orientation-1.3.csv")):
