@@ -718,10 +718,11 @@ impl LogModel for PowerLawModel {
 }
 
 /// Fits the divergence of the relaxation time (seed eqs. 1.4-1.5),
-/// `tau = A (phi_J - phi)^(-beta)`, with free `phi_J`, `A`, `beta`, weighted in log space;
-/// `y` of each [`Point`] is `tau`. Every row in the window needs finite `phi` and `y`, `y_err`
-/// `> 0`; the fitted `phi_J` is above every kept `phi`. Several realisations of one state
-/// are pooled first with [`pool_realisations`].
+/// `tau = A (phi_J - phi)^(-beta)`, with `A`, `beta` and `phi_J` free (or `phi_J` held, see
+/// [`RelaxationOptions::phi_j`]), weighted in log space; `y` of each [`Point`] is `tau`. Every
+/// row in the window needs finite `phi` and `y`, `y_err` `> 0`; the fitted `phi_J` is above
+/// every kept `phi`. Pool several realisations of one state beforehand with
+/// [`pool_realisations`].
 pub fn relaxation(points: &[Point], opts: &RelaxationOptions) -> Result<PowerLawFit, FitError> {
     opts.window.check()?;
     check_resample(opts.refits)?;
