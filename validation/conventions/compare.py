@@ -40,6 +40,19 @@ def groups(rs):
     return g
 
 
+def onset(curve, level=1.0):
+    """Where a curve [(phi, (z, error))] sorted by phi first reaches z = level, interpolated
+    linearly between the bracketing points, with the error propagated from their z errors;
+    None if it never does."""
+    for (p1, (z1, e1)), (p2, (z2, e2)) in zip(curve, curve[1:]):
+        if z1 < level <= z2:
+            t = (level - z1) / (z2 - z1)
+            # d phi_C / d z1 = -(1 - t) dphi / dz, d phi_C / d z2 = -t dphi / dz.
+            k = (p2 - p1) / (z2 - z1)
+            return p1 + t * (p2 - p1), k * math.hypot((1 - t) * e1, t * e2)
+    return None
+
+
 def main():
     d = sys.argv[1]
     out = []
@@ -114,6 +127,35 @@ def main():
         out += ["### alpha = 1.3 at gamma_dot = 5e-5, all seeds: mean (standard error over seeds) against the seed", "",
                 "| convention | quantity | seeds | mean | median | seed | distance |",
                 "| --- | --- | --- | --- | --- | --- | --- |"] + lines + [""]
+    # The contact onset phi_C per aspect ratio (seed-figures 3), by one rule for the engine
+    # and for the seed's curves.
+    lines = []
+    band = sorted((phi, ((lo + hi) / 2, (hi - lo) / 2)) for phi, (lo, hi) in SEED["band"].items())
+    seed_c = {1.0: onset(band), 0.9: onset(sorted((k, (v, READING)) for k, v in SEED[0.9].items())),
+              0.8: onset(sorted((k, (v, READING)) for k, v in SEED[0.8].items()))}
+    stated = {1.0: 0.57, 0.9: 0.63, 0.8: 0.72}
+    for files, alphas in ((("prolate.csv", "prolate-1.1-1.2.csv"), (1.0, 1.1, 1.2, 1.3)),
+                          (("oblate-0.9.csv",), (0.9,)), (("oblate-0.8.csv",), (0.8,))):
+        rs = present(files)
+        for a in alphas:
+            g = groups([r for r in rs if abs(r["alpha"] - a) < 1e-9])
+            curve = sorted((phi, z_over_seeds(v)[:2]) for (_, phi), v in g.items())
+            if not curve:
+                continue
+            c = onset(curve)
+            if c is None:
+                continue
+            # Oblates in the seed's convention (phi / alpha, the experiment above).
+            scale = 1.0 / a if a < 1.0 else 1.0
+            ref = seed_c[1.0 if a >= 1.0 else a]
+            dist = abs(c[0] * scale - ref[0]) / math.hypot(c[1] * scale, ref[1])
+            conv = " (phi / alpha)" if a < 1.0 else ""
+            lines.append(f"| {a:g} | {c[0] * scale:.4f} ± {c[1] * scale:.4f}{conv} | {ref[0]:.4f} ± {ref[1]:.4f} | "
+                         f"{stated[1.0 if a >= 1.0 else a]} | {dist:.1f} |")
+    if lines:
+        out += ["### Contact onset phi_C: where z(phi), interpolated linearly, first reaches 1 (gamma_dot = 5e-5)", "",
+                "| alpha | phi_C (this engine) | phi_C of the seed's curve (same rule) | the seed's stated phi_C | distance |",
+                "| --- | --- | --- | --- | --- |"] + lines + [""]
     # The damping experiment (damping-KD.toml): p_el / p - 1 against k_d, mean over seeds.
     lines = []
     for kd in ("0.25", "0.5", "1.0"):
