@@ -133,9 +133,13 @@ def by_phi(rows):
 
 
 def o_table(by):
-    out = ["| phi | seeds | O_0 | O_1 | O_2 | z |", "| --- | --- | --- | --- | --- | --- |"]
+    """O_k, z, S2 (largest eigenvalue of the sample-averaged order tensor: its finite-N floor
+    is the spheres' S2 at the same N, not the seed's one-snapshot floor) and the rotation
+    rate -<omega_z> / gamma_dot, each the mean over seeds."""
+    out = ["| phi | seeds | O_0 | O_1 | O_2 | z | S2 | -<omega_z>/gamma_dot |",
+           "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for phi in sorted(by):
-        cells = [mean_err(by[phi], q) for q in ("o_flow", "o_gradient", "o_vorticity", "z")]
+        cells = [mean_err(by[phi], q) for q in ("o_flow", "o_gradient", "o_vorticity", "z", "S2", "rotation_rate")]
         out.append(f"| {phi:g} | {len(by[phi])} | " + " | ".join(f"{m:.3f} ± {e:.3f}" for m, e in cells) + " |")
     return out
 
