@@ -25,12 +25,22 @@ def rows(path):
         return [{k: (float(v) if k not in ("dir", "protocol", "dissipation", "dynamics") else v) for k, v in r.items()} for r in csv.DictReader(f)]
 
 
-def z_over_seeds(rs):
-    v = [r["z"] for r in rs]
+def mean_sem(v):
+    """Mean and standard error of the mean (0 for a single value)."""
     m = sum(v) / len(v)
-    sd = math.sqrt(sum((x - m) ** 2 for x in v) / (len(v) - 1)) / math.sqrt(len(v)) if len(v) > 1 else 0.0
+    return m, math.sqrt(sum((x - m) ** 2 for x in v) / (len(v) - 1) / len(v)) if len(v) > 1 else 0.0
+
+
+def section(title, head, lines):
+    """A Markdown table under a heading, or nothing without rows."""
+    cols = head.count("|") - 1
+    return [f"### {title}", "", head, "|" + " --- |" * cols] + lines + [""] if lines else []
+
+
+def z_over_seeds(rs):
+    m, sd = mean_sem([r["z"] for r in rs])
     blk = sum(r["z_err"] for r in rs) / len(rs)
-    return m, max(sd, blk), len(v)
+    return m, max(sd, blk), len(rs)
 
 
 def groups(rs):
@@ -118,15 +128,12 @@ def main():
             v = sorted(r[q] for r in rs if abs(r["phi"] - phi) < 1e-9)
             if len(v) < 2:
                 continue
-            m = sum(v) / len(v)
-            sem = math.sqrt(sum((x - m) ** 2 for x in v) / (len(v) - 1) / len(v))
+            m, sem = mean_sem(v)
             e, ee = ref[q]
             lines.append(f"| {label} | {q} at {phi} | {len(v)} | {m:.3g} ± {sem:.2g} | {v[len(v) // 2]:.3g} | "
                          f"{e} ± {ee} | {abs(m - e) / math.hypot(sem, ee):.1f} |")
-    if lines:
-        out += ["### alpha = 1.3 at gamma_dot = 5e-5, all seeds: mean (standard error over seeds) against the seed", "",
-                "| convention | quantity | seeds | mean | median | seed | distance |",
-                "| --- | --- | --- | --- | --- | --- | --- |"] + lines + [""]
+    out += section("alpha = 1.3 at gamma_dot = 5e-5, all seeds: mean (standard error over seeds) against the seed",
+                   "| convention | quantity | seeds | mean | median | seed | distance |", lines)
     # The contact onset phi_C per aspect ratio (seed-figures 3), by one rule for the engine
     # and for the seed's curves.
     lines = []
@@ -152,10 +159,9 @@ def main():
             conv = " (phi / alpha)" if a < 1.0 else ""
             lines.append(f"| {a:g} | {c[0] * scale:.4f} ± {c[1] * scale:.4f}{conv} | {ref[0]:.4f} ± {ref[1]:.4f} | "
                          f"{stated[1.0 if a >= 1.0 else a]} | {dist:.1f} |")
-    if lines:
-        out += ["### Contact onset phi_C: where z(phi), interpolated linearly, first reaches 1 (gamma_dot = 5e-5)", "",
-                "| alpha | phi_C (this engine) | phi_C of the seed's curve (same rule) | the seed's stated phi_C | distance |",
-                "| --- | --- | --- | --- | --- |"] + lines + [""]
+    out += section("Contact onset phi_C: where z(phi), interpolated linearly, first reaches 1 (gamma_dot = 5e-5)",
+                   "| alpha | phi_C (this engine) | phi_C of the seed's curve (same rule) | the seed's stated phi_C | distance |",
+                   lines)
     # The damping experiment (damping-KD.toml): p_el / p - 1 against k_d, mean over seeds.
     lines = []
     for kd in ("0.25", "0.5", "1.0"):
@@ -165,13 +171,10 @@ def main():
         rs = rows(f)
         for a in sorted({r["alpha"] for r in rs}):
             v = [r["p_el_over_p"] - 1 for r in rs if r["alpha"] == a]
-            m = sum(v) / len(v)
-            sem = math.sqrt(sum((x - m) ** 2 for x in v) / (len(v) - 1) / len(v))
+            m, sem = mean_sem(v)
             lines.append(f"| {kd} | {a:g} | {len(v)} | {m:+.5f} ± {sem:.5f} | {max(v):+.5f} |")
-    if lines:
-        out += ["### p_el / p - 1 against the contact damping k_d (phi = 0.60, gamma_dot = 1e-4, N = 64)", "",
-                "| k_d | alpha | seeds | p_el / p - 1 (standard error over seeds) | largest |",
-                "| --- | --- | --- | --- | --- |"] + lines + [""]
+    out += section("p_el / p - 1 against the contact damping k_d (phi = 0.60, gamma_dot = 1e-4, N = 64)",
+                   "| k_d | alpha | seeds | p_el / p - 1 (standard error over seeds) | largest |", lines)
     print("\n".join(out))
 
 
