@@ -5,10 +5,11 @@
 #   validation/run.sh           full suite (hours on 2 cores, see report for the parameters)
 #   validation/run.sh --quick   exact checks and short versions of the rest (minutes; CI)
 #   validation/run.sh [--quick] --stage NAME
-#                               reruns one sweep (sphere, rheology, scaling, scaling-wide,
-#                               relax) and the fits, plots and report; the other stages'
-#                               tables, timings and derived values are those committed in
-#                               validation/tables-MODE/ (copied into a fresh out directory)
+#                               reruns one sweep (sphere, rheology or relax; the scaling
+#                               tables are merged, so they rerun with the suite) and the
+#                               fits, plots and report; the other stages' tables, timings and
+#                               derived values are those committed in validation/tables-MODE/
+#                               (copied into a fresh out directory)
 #
 # Sweeps resume: rerunning after an interruption continues where it stopped.
 # Exit status: non-zero if any check fails.
@@ -162,11 +163,11 @@ done
 if [ -z "$STAGE" ] && [ -f "$OUT/scaling-wide.csv" ]; then
   run scaling-merge sh -c "tail -n +2 $OUT/scaling-wide.csv >> $OUT/scaling.csv"
 fi
-for b in serial rayon; do
-  if [ -z "$STAGE" ]; then
+if [ -z "$STAGE" ]; then
+  for b in serial rayon; do
     run "backend-$b" "$BIN" shear "${BACKEND_ARGS[@]}" --backend "$b" --quiet --force --out "$OUT/backend-$b"
-  fi
-done
+  done
+fi
 # Fits and plots (a failed fit is reported as a failed check, not a crash of the suite); no
 # result of an earlier invocation may stand in for a fit that fails now.
 rm -f "$OUT"/collapse-*.json "$OUT"/collapse-*.failed "$OUT"/relaxation*.json "$OUT"/relaxation*.failed
