@@ -223,13 +223,9 @@ def pooled(rs, q):
     from their scatter for n >= 2, else the run's own error (as `spherojam relaxation`)."""
     out_ = []
     for phi in sorted({r["phi"] for r in rs}):
-        v = [r[q] for r in rs if r["phi"] == phi]
-        m = sum(v) / len(v)
-        if len(v) == 1:
-            e = next(r[q + "_err"] for r in rs if r["phi"] == phi)
-        else:
-            e = math.sqrt(sum((x - m) ** 2 for x in v) / (len(v) - 1) / len(v))
-        out_.append((phi, len(v), m, e))
+        group = [r for r in rs if r["phi"] == phi]
+        o = over_seeds(group, q)
+        out_.append((phi, len(group), o[q], o[q + "_err"]))
     return out_
 
 
@@ -294,10 +290,17 @@ rp = os.path.join(out, "relaxation.json")
 # the scatter in their errors, unscaled.
 single = any(n == 1 for _, n, _, _ in taus)
 scaled = " (errors x sqrt(chi2/dof))" if single else ""
+
+
+def error_scale(fit):
+    """The factor on a relaxation fit's errors: sqrt(chi2/dof) (at least 1) with single runs."""
+    return math.sqrt(max(fit["stats"]["chi2_per_dof"], 1.0)) if single else 1.0
+
+
 if os.path.exists(rp):
     with open(rp) as f:
         r = json.load(f)
-    s6 = math.sqrt(max(r["stats"]["chi2_per_dof"], 1.0)) if single else 1.0
+    s6 = error_scale(r)
     compare("6 relaxation", f"tau fit phi_J{scaled}", SEED["phi_J relax(1.2)"], (r["phi_J"]["value"], s6 * r["phi_J"]["error"]))
     compare("6 relaxation", f"tau fit beta, phi_J free{scaled}", SEED["beta relax(1.2)"], (r["beta"]["value"], s6 * r["beta"]["error"]))
 elif not quick or len(taus) > 3:
@@ -307,7 +310,7 @@ rh = os.path.join(out, "relaxation-held.json")
 if os.path.exists(rh):
     with open(rh) as f:
         r = json.load(f)
-    s6 = math.sqrt(max(r["stats"]["chi2_per_dof"], 1.0)) if single else 1.0
+    s6 = error_scale(r)
     compare("6 relaxation", f"tau fit beta, phi_J held at 0.705{scaled}", SEED["beta relax(1.2)"], (r["beta"]["value"], s6 * r["beta"]["error"]))
 elif os.path.exists(os.path.join(out, "relaxation-held.failed")):
     add("6 relaxation", "fit tau = A (0.705 - phi)^-beta", "converged", "fit failed", False)
@@ -507,7 +510,7 @@ if not quick:
                      "1e-5..1e-4, order 5, |X| < 0.4) is run in validation/seed-protocol/.")
     if rx and rl:
         pj, b, st = rx["phi_J"], rx["beta"], rx["stats"]
-        scale = math.sqrt(max(st["chi2_per_dof"], 1.0)) if single else 1.0
+        scale = error_scale(rx)
         ej, eb = pj["error"] * scale, b["error"] * scale
         ns = sorted({int(r["n"]) for r in rl})
         rates = sorted({r["shear_rate"] for r in rl})
@@ -526,7 +529,7 @@ if not quick:
                      + (", errors scaled by sqrt(chi2/dof) since one run's slope error ignores the scatter between runs" if single and scale > 1 else "")
                      + f": {apart(pj['value'], math.hypot(ej, 0.002), 0.705):.1f} and {apart(b['value'], math.hypot(eb, 0.004), 4.16):.1f} "
                      "combined errors from the seed's graphical 0.705 and 4.16"
-                     + (f"; with phi_J held at 0.705, as the seed fitted, beta = {held['beta']['value']:.2f} ± {held['beta']['error'] * (math.sqrt(max(held['stats']['chi2_per_dof'], 1.0)) if single else 1.0):.2g} "
+                     + (f"; with phi_J held at 0.705, as the seed fitted, beta = {held['beta']['value']:.2f} ± {held['beta']['error'] * error_scale(held):.2g} "
                         f"(chi2/dof {held['stats']['chi2_per_dof']:.3g})" if held else "")
                      + ". The seed relaxes N = 16384 and reads phi_J off a log-log plot; tau depends on the pre-shear rate (the seed's "
                      "section 1.1.3: it grows with it) and on the system size near phi_J.")
