@@ -212,33 +212,54 @@ pub fn free_rotation<L: Lane>(
     rate: &Vec3L<L>,
     h: Real,
 ) -> (QuatL<L>, Vec3L<L>) {
-    let (one, two) = (L::splat(1.0), L::splat(2.0));
     let mut l = [l.x, l.y, l.z];
     let rate = [rate.x, rate.y, rate.z];
     let mut q = [q.w, q.x, q.y, q.z];
-    for (k, f) in [(0, 0.5), (1, 0.5), (2, 1.0), (1, 0.5), (0, 0.5)] {
-        // Body rotation by theta about e_k: q <- q [cos(theta/2), sin(theta/2) e_k], and the
-        // body components of the fixed world vector L rotate by -theta.
-        let t = L::splat(0.5 * f * h) * l[k] * rate[k];
-        let (a, b) = ((k + 1) % 3, (k + 2) % 3);
-        let d = one / (one + t * t);
-        let (c, s) = ((one - t * t) * d, two * t * d);
-        let (la, lb) = (l[a], l[b]);
-        l[a] = c * la + s * lb;
-        l[b] = c * lb - s * la;
-        // q <- q (1 + t e_k) = q + t (q e_k): the Cayley quaternion unnormalised, whose norm
-        // sqrt(1 + t^2) only scales q; one normalisation after the five restores |q| = 1.
-        let [w, x, y, z] = q;
-        let qe = match k {
-            0 => [-x, w, z, -y],
-            1 => [-y, -z, w, x],
-            _ => [-z, y, -x, w],
-        };
-        q = core::array::from_fn(|m| q[m] + t * qe[m]);
-    }
+    // Written out, not a loop: with constant axes `l` and `q` stay in registers (a loop kept
+    // them on the stack behind computed indices, about a third of the integrator's time).
+    sub_rotation(&mut q, &mut l, &rate, 0, 0.5, h);
+    sub_rotation(&mut q, &mut l, &rate, 1, 0.5, h);
+    sub_rotation(&mut q, &mut l, &rate, 2, 1.0, h);
+    sub_rotation(&mut q, &mut l, &rate, 1, 0.5, h);
+    sub_rotation(&mut q, &mut l, &rate, 0, 0.5, h);
     let [w, x, y, z] = q;
     (QuatL { w, x, y, z }.normalized(), Vec3L::new(l[0], l[1], l[2]))
 }
+
+/// One sub-rotation of [`free_rotation`]: the body about its axis `k` for a time `f h`.
+#[inline(always)]
+fn sub_rotation<L: Lane>(
+    q: &mut [L; 4],
+    l: &mut [L; 3],
+    rate: &[L; 3],
+    k: usize,
+    f: Real,
+    h: Real,
+) {
+    let (one, two) = (L::splat(1.0), L::splat(2.0));
+    // Body rotation by theta about e_k: q <- q [cos(theta/2), sin(theta/2) e_k], and the
+    // body components of the fixed world vector L rotate by -theta.
+    let t = L::splat(0.5 * f * h) * l[k] * rate[k];
+    let (a, b) = ((k + 1) % 3, (k + 2) % 3);
+    let d = one / (one + t * t);
+    let (c, s) = ((one - t * t) * d, two * t * d);
+    let (la, lb) = (l[a], l[b]);
+    l[a] = c * la + s * lb;
+    l[b] = c * lb - s * la;
+    // q <- q (1 + t e_k) = q + t (q e_k): the Cayley quaternion unnormalised, whose norm
+    // sqrt(1 + t^2) only scales q; one normalisation after the five restores |q| = 1.
+    let [w, x, y, z] = *q;
+    let qe = match k {
+        0 => [-x, w, z, -y],
+        1 => [-y, -z, w, x],
+        _ => [-z, y, -x, w],
+    };
+    *q = core::array::from_fn(|m| q[m] + t * qe[m]);
+}
+
+/// What the first rotational half of a step gives per lane ([`RigidL::kick_rotate`]): the
+/// new orientation, the body-frame angular momentum and the predicted angular velocity.
+pub type Rotated<L> = (QuatL<L>, Vec3L<L>, Vec3L<L>);
 
 /// The rotational constants of [`Rigid`] for a lane of particles.
 #[derive(Clone, Copy, Debug)]
@@ -282,10 +303,46 @@ impl<L: Lane> RigidL<L> {
         torque: &Vec3L<L>,
         h: Real,
         dt: Real,
-    ) -> (QuatL<L>, Vec3L<L>, Vec3L<L>) {
+    ) -> Rotated<L> {
         let rot = q.to_matrix();
-        let l = self.inertia.component_mul(&rot.tr_mul_vec(omega))
-            + rot.tr_mul_vec(torque).scale(L::splat(h));
+        let tq = rot.tr_mul_vec(torque).scale(L::splat(h));
+        self.rotate_from(q, &rot, omega, &tq, torque, h, dt)
+    }
+
+    /// A step's second rotational half kick ([`RigidL::kicked_angular_velocity`] of the
+    /// body-frame momentum `spin`) and the next step's [`RigidL::kick_rotate`], which share the
+    /// orientation `q` and the torque: one rotation matrix and one body-frame torque for both,
+    /// the bits of the two calls. Returns the angular velocity after the kick, then what
+    /// `kick_rotate` returns.
+    #[inline(always)]
+    pub fn spin_kick_rotate(
+        &self,
+        q: QuatL<L>,
+        spin: &Vec3L<L>,
+        torque: &Vec3L<L>,
+        h: Real,
+        dt: Real,
+    ) -> (Vec3L<L>, Rotated<L>) {
+        let rot = q.to_matrix();
+        let tq = rot.tr_mul_vec(torque).scale(L::splat(h));
+        let omega = rot.mul_vec(&(*spin + tq).component_mul(&self.rate));
+        (omega, self.rotate_from(q, &rot, &omega, &tq, torque, h, dt))
+    }
+
+    /// [`RigidL::kick_rotate`] from `rot = R(q)` and `tq = h R^T tau`.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn rotate_from(
+        &self,
+        q: QuatL<L>,
+        rot: &Mat3L<L>,
+        omega: &Vec3L<L>,
+        tq: &Vec3L<L>,
+        torque: &Vec3L<L>,
+        h: Real,
+        dt: Real,
+    ) -> Rotated<L> {
+        let l = self.inertia.component_mul(&rot.tr_mul_vec(omega)) + *tq;
         let (q, l) = free_rotation(q, l, &self.rate, dt);
         let pomega = self.kicked_angular_velocity(&q.to_matrix(), &l, torque, h);
         (q, l, pomega)

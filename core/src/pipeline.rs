@@ -76,7 +76,9 @@ struct Columns {
     clock: Option<fn() -> u64>,
     n: usize,
     idx: [usize; SLOTS],
-    image: [i32; SLOTS],
+    /// The Lees-Edwards image `k` of each candidate's `j` (an integer as a float; converted
+    /// for the contacts only).
+    image: [Real; SLOTS],
     col: [[Real; SLOTS]; COLUMNS],
     out: [[Real; SLOTS]; OUTPUTS],
 }
@@ -151,7 +153,7 @@ impl Default for Pipeline {
             clock: None,
             n: 0,
             idx: [0; SLOTS],
-            image: [0; SLOTS],
+            image: [0.0; SLOTS],
             col: [[0.0; SLOTS]; COLUMNS],
             out: [[0.0; SLOTS]; OUTPUTS],
         }))
@@ -209,6 +211,9 @@ impl Pipeline {
             f.a2.max(f.b2)
         };
         let len = pairs.len();
+        // The block's candidates so far (a local: `c.n` in memory would chain every entry's
+        // compaction through a store and a load).
+        let mut n = 0;
         let mut base = 0;
         while base < len {
             let m = (len - base).min(L::LANES);
@@ -232,18 +237,19 @@ impl Pipeline {
             }
             for k in 0..m {
                 pairs[base + k].mu = Real::INFINITY;
-                let p = c.n;
-                (c.idx[p], c.image[p]) = (base + k, lanes[3][k] as i32);
-                (c.col[R][p], c.col[R + 1][p], c.col[R + 2][p]) =
+                (c.idx[n], c.image[n]) = (base + k, lanes[3][k]);
+                (c.col[R][n], c.col[R + 1][n], c.col[R + 2][n]) =
                     (lanes[0][k], lanes[1][k], lanes[2][k]);
-                c.n += usize::from(!apart.test(k));
-                if c.n == BLOCK {
+                n += usize::from(!apart.test(k));
+                if n == BLOCK {
+                    (c.n, n) = (n, 0);
                     c.solve::<L>(frames, sys, state, pairs, &mut emit);
                 }
             }
             base += L::LANES;
         }
-        if c.n > 0 {
+        if n > 0 {
+            c.n = n;
             c.solve::<L>(frames, sys, state, pairs, &mut emit);
         }
         // The prefilter's time: the call's, less the later stages' during it.
@@ -294,7 +300,9 @@ impl Columns {
             let r = ld3(R);
             let a = SpheroidL { axis: ld3(UA), a2: ld(A2A), b2: ld(B2A) };
             let b = SpheroidL { axis: ld3(UB), a2: ld(A2B), b2: ld(B2B) };
-            let solved = kernel::solve_spheroids(&r, &a, &b, ld(GUESS), true);
+            // Every candidate (and the padding, a copy of one) passed the prefilter.
+            let none = L::Mask::from_bool(false);
+            let solved = kernel::solve_candidates(&r, &a, &b, ld(GUESS), none, true);
             if let Some(st) = &mut self.stats {
                 let e = solved.as_ref().map_or_else(|x| x.evaluations, |s| s.iterations);
                 let lane = |k: usize| e.extract(k) as u64;
@@ -318,28 +326,22 @@ impl Columns {
                 }
             }
         }
-        // Pack the contacts to the front of the columns, in order (slot `c <= p`, so the copy
-        // never overwrites a later contact).
+        // Pack the contacts to the front of the columns, in order and without a branch: every
+        // candidate is copied to the next free slot `nc <= p` (never over a later candidate),
+        // which only a contact keeps.
         let mut nc = 0;
         for p in 0..n {
             let e = &mut pairs[self.idx[p]];
             e.lambda = self.col[LAMBDA][p];
-            if self.col[REJECTED][p] != 0.0 {
-                e.mu = Real::INFINITY;
-                continue;
+            let rejected = self.col[REJECTED][p] != 0.0;
+            e.mu = if rejected { Real::INFINITY } else { self.col[MU][p] };
+            (self.idx[nc], self.image[nc]) = (self.idx[p], self.image[p]);
+            for q in PACKED {
+                self.col[q][nc] = self.col[q][p];
             }
-            e.mu = self.col[MU][p];
-            // As `pair_force`: `mu >= 1` is no contact (a NaN `mu` is emitted).
-            if e.mu >= 1.0 {
-                continue;
-            }
-            if nc != p {
-                (self.idx[nc], self.image[nc]) = (self.idx[p], self.image[p]);
-                for q in PACKED {
-                    self.col[q][nc] = self.col[q][p];
-                }
-            }
-            nc += 1;
+            // As `pair_force`: `mu >= 1` (a rejected pair's infinity) is no contact; a NaN
+            // `mu` is emitted.
+            nc += usize::from(e.mu < 1.0 || e.mu.is_nan());
         }
         if let Some(st) = &mut self.stats {
             st.candidates += n as u64;
@@ -359,7 +361,7 @@ impl Columns {
                 let (i, j) = (e.i as usize, e.j as usize);
                 self.put3(VI, c, &v[i]);
                 self.put3(WI, c, &w[i]);
-                self.put3(VJ, c, &sys.boxx.image_velocity(&v[j], self.image[c]));
+                self.put3(VJ, c, &sys.boxx.image_velocity(&v[j], self.image[c] as i32));
                 self.put3(WJ, c, &w[j]);
             }
             self.lap(1, &mut t);

@@ -205,6 +205,42 @@ impl Kick<'_> {
         k
     }
 
+    /// The second half kick's angular velocities and the next step's rotation
+    /// ([`RigidL::spin_kick_rotate`]) of the chunk's particles: [`Kick::spin`], then
+    /// [`Kick::rotate`], bit for bit.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn spin_rotate<L: Lane>(
+        &self,
+        from: usize,
+        dt: Real,
+        omega: &mut [Vec3],
+        quat: &mut [Quat],
+        spin: &mut [Vec3],
+        pquat: &mut [Quat],
+        pomega: &mut [Vec3],
+    ) -> usize {
+        let mut k = from;
+        while k + L::LANES <= quat.len() {
+            let i = self.first + k;
+            let (c, torque) = self.inputs::<L>(i);
+            let (w, (q, l, pw)) = c.spin_kick_rotate(
+                QuatL::from_fn(|m| quat[k + m]),
+                &Vec3L::from_fn(|m| spin[k + m]),
+                &torque,
+                self.h,
+                dt,
+            );
+            for m in 0..L::LANES {
+                omega[k + m] = w.extract(m);
+                (quat[k + m], pquat[k + m]) = (q.extract(m), q.extract(m));
+                (spin[k + m], pomega[k + m]) = (l.extract(m), pw.extract(m));
+            }
+            k += L::LANES;
+        }
+        k
+    }
+
     /// The second half kick's angular velocities ([`RigidL::kicked_angular_velocity`]) of the
     /// chunk's particles.
     #[inline(always)]
@@ -668,12 +704,19 @@ impl Simulation {
             tasks.push(Box::new(move || {
                 let kick = Kick { rigid, species, torque: &f.torque, first, h };
                 if second {
-                    // Second half kick with the new forces.
+                    // Second half kick with the new forces (and with both halves, the next
+                    // step's rotation, which reads only the orientation and torque).
                     for k in 0..vel.len() {
                         vel[k] += f.force[first + k] * rigid[species[first + k] as usize].h_over_m;
                     }
-                    let k = kick.spin::<IntegratorLane>(0, quat, spin, omega);
-                    kick.spin::<Real>(k, quat, spin, omega);
+                    if first_half {
+                        let k = kick
+                            .spin_rotate::<IntegratorLane>(0, dt, omega, quat, spin, pquat, pomega);
+                        kick.spin_rotate::<Real>(k, dt, omega, quat, spin, pquat, pomega);
+                    } else {
+                        let k = kick.spin::<IntegratorLane>(0, quat, spin, omega);
+                        kick.spin::<Real>(k, quat, spin, omega);
+                    }
                     for k in 0..vel.len() {
                         if bad.is_none() && !finite(&pos[k], &vel[k], &omega[k]) {
                             *bad = Some(first + k);
@@ -695,8 +738,11 @@ impl Simulation {
                         *top = list.largest_displacements(ppos, first, &sys.boxx);
                     }
                     // Rotation in lanes of particles, the rest one at a time.
-                    let k = kick.rotate::<IntegratorLane>(0, dt, omega, quat, spin, pquat, pomega);
-                    kick.rotate::<Real>(k, dt, omega, quat, spin, pquat, pomega);
+                    if !second {
+                        let k =
+                            kick.rotate::<IntegratorLane>(0, dt, omega, quat, spin, pquat, pomega);
+                        kick.rotate::<Real>(k, dt, omega, quat, spin, pquat, pomega);
+                    }
                 }
             }));
         }

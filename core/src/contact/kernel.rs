@@ -414,6 +414,21 @@ pub fn solve_spheroids<L: Lane>(
     if apart.all() {
         return Err(Rejected { lambda: guess, evaluations: L::splat(0.0) });
     }
+    solve_candidates(r, a, b, guess, apart, reject_separated)
+}
+
+/// [`solve_spheroids`] after its bounding-sphere test, for lanes whose result `apart` is
+/// known (the pair pipeline passes its prefilter's survivors, none apart): the same
+/// operations, so the same bits.
+#[inline(always)]
+pub fn solve_candidates<L: Lane>(
+    r: &Vec3L<L>,
+    a: &SpheroidL<L>,
+    b: &SpheroidL<L>,
+    guess: L,
+    apart: L::Mask,
+    reject_separated: bool,
+) -> Result<SolutionL<L>, Rejected<L>> {
     let inv = Invariants::new(r, a, b);
     let cold = guess.is_nan();
     let x0 = if cold.any() {
