@@ -22,7 +22,7 @@
 //! nothing.
 
 use crate::contact::SpheroidFrame;
-use crate::contact::kernel::{self, MotionL, SpheroidL};
+use crate::contact::kernel::{self, Invariants, Maximum, MotionL, SpheroidL};
 use crate::contact::lane::{Lane, LaneMask, MAX_LANES, Vec3L};
 use crate::force::{Dissipation, PairForce, System};
 use crate::math::{Real, Vec3};
@@ -55,6 +55,12 @@ const LAMBDA: usize = 29;
 const MU: usize = 30;
 const REJECTED: usize = 31;
 const COLUMNS: usize = 32;
+// Scratch of the solve's passes, in columns that are free until later: the invariants (in the
+// motion's columns), the start (in `mu`'s) and the evaluations of the first pass (in `y`'s).
+const INV: usize = VI;
+const X0: usize = MU;
+const EVALUATIONS: usize = Y;
+const _: () = assert!(INV + Invariants::<Real>::LEN <= Y && BLOCK <= 64);
 /// What the assembly needs of a contact besides its motion.
 const PACKED: [usize; 13] =
     [R, R + 1, R + 2, UA, UA + 1, UA + 2, A2A, B2A, Y, Y + 1, Y + 2, LAMBDA, MU];
@@ -291,18 +297,74 @@ impl Columns {
             col[n..n + L::LANES].fill(last);
         }
         self.lap(1, &mut t);
-        // Stage 3: solve and pack.
+        // Stage 3: solve and pack. One vector's solve is a chain of a few hundred dependent
+        // operations, so it runs in three passes over the block's vectors, whose independent
+        // vectors overlap in the out-of-order core: (a) the invariants and the start, (b) the
+        // first evaluation, which ends every lane of a vector with a certified warm start or a
+        // rejection, (c) `G^-1 r` and `mu`, or for a vector with a lane that goes on, its whole
+        // solve (`solve_candidates`, the operations of (a) and (b) again, so the same bits).
         let one = L::splat(1.0);
+        let none = L::Mask::from_bool(false);
         for base in (0..n).step_by(L::LANES) {
             let col = &mut self.col;
             let ld = |q: usize| L::read(&col[q][base..]);
             let ld3 = |q: usize| Vec3L::new(ld(q), ld(q + 1), ld(q + 2));
-            let r = ld3(R);
             let a = SpheroidL { axis: ld3(UA), a2: ld(A2A), b2: ld(B2A) };
             let b = SpheroidL { axis: ld3(UB), a2: ld(A2B), b2: ld(B2B) };
-            // Every candidate (and the padding, a copy of one) passed the prefilter.
-            let none = L::Mask::from_bool(false);
-            let solved = kernel::solve_candidates(&r, &a, &b, ld(GUESS), none, true);
+            let inv = Invariants::new(&ld3(R), &a, &b);
+            let x0 = inv.start(&a, &b, ld(GUESS));
+            let lanes = inv.to_lanes();
+            for q in 0..Invariants::<L>::LEN {
+                lanes[q].write(&mut col[INV + q][base..]);
+            }
+            x0.write(&mut col[X0][base..]);
+        }
+        let invariants = |col: &[[Real; SLOTS]], base: usize| {
+            let ld = |q: usize| L::read(&col[INV + q][base..]);
+            Invariants::from_lanes([
+                ld(0),
+                ld(1),
+                ld(2),
+                ld(3),
+                ld(4),
+                ld(5),
+                ld(6),
+                ld(7),
+                ld(8),
+                ld(9),
+                ld(10),
+                ld(11),
+            ])
+        };
+        // Bit `v`: vector `v` needs its whole solve.
+        let mut unfinished = 0u64;
+        for (v, base) in (0..n).step_by(L::LANES).enumerate() {
+            let inv = invariants(&self.col, base);
+            let col = &mut self.col;
+            match kernel::maximise_first(&inv, L::read(&col[X0][base..]), true) {
+                Some(m) => {
+                    m.lambda.write(&mut col[LAMBDA][base..]);
+                    m.evaluations.write(&mut col[EVALUATIONS][base..]);
+                    L::select(m.rejected, one, L::splat(0.0)).write(&mut col[REJECTED][base..]);
+                }
+                None => unfinished |= 1 << v,
+            }
+        }
+        for (v, base) in (0..n).step_by(L::LANES).enumerate() {
+            let col = &mut self.col;
+            let ld = |q: usize| L::read(&col[q][base..]);
+            let ld3 = |q: usize| Vec3L::new(ld(q), ld(q + 1), ld(q + 2));
+            let r = ld3(R);
+            let solved = if unfinished & (1 << v) != 0 {
+                let a = SpheroidL { axis: ld3(UA), a2: ld(A2A), b2: ld(B2A) };
+                let b = SpheroidL { axis: ld3(UB), a2: ld(A2B), b2: ld(B2B) };
+                kernel::solve_candidates(&r, &a, &b, ld(GUESS), none, true)
+            } else {
+                let rejected = ld(REJECTED).ne(L::splat(0.0));
+                let m = Maximum { lambda: ld(LAMBDA), evaluations: ld(EVALUATIONS), rejected };
+                let inv = invariants(col, base);
+                kernel::conclude(&inv, &r, &ld3(UA), &ld3(UB), ld(GUESS), none, &m)
+            };
             if let Some(st) = &mut self.stats {
                 let e = solved.as_ref().map_or_else(|x| x.evaluations, |s| s.iterations);
                 let lane = |k: usize| e.extract(k) as u64;

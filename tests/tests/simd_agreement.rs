@@ -489,6 +489,37 @@ fn simd_tail_and_short_lists() {
     rep.print("SIMD tail and short lists");
 }
 
+/// Contract of the pipeline's staged solve: a vector whose lanes all end at their first
+/// evaluation (certified warm starts, rejections) is finished from the first pass, any other
+/// solved whole again, with the bits of `serial` either way. Checked with no entry, every
+/// entry and every 3rd, 5th or 7th entry cold-started (`lambda` NaN, which takes several
+/// evaluations), so that blocks hold finished and unfinished vectors side by side, for each
+/// lane width, on a list whose length is not a multiple of the lanes.
+#[test]
+fn staged_solve_mixes_finished_and_unfinished_vectors() {
+    let mut rep = Report::default();
+    let sim = bench_simulation(Packing::Prolate, 64, BackendKind::Serial, 0);
+    let (sys, state) = (&sim.sys, &sim.state);
+    let all = sim.list.pairs();
+    let len = all.len() - all.len() % 8 - 3;
+    assert!(len > 130, "only {len} pairs: fewer than two blocks");
+    for every in [0, 1, 3, 5, 7] {
+        let list: Vec<PairEntry> = all[..len]
+            .iter()
+            .enumerate()
+            .map(|(k, e)| {
+                let cold = every != 0 && k % every == 0;
+                PairEntry { lambda: if cold { f64::NAN } else { e.lambda }, ..*e }
+            })
+            .collect();
+        let what = format!("every {every}th entry cold");
+        check_list::<f64>(&mut rep, &what, sys, state, &list);
+        check_list::<f64x4>(&mut rep, &what, sys, state, &list);
+        check_list::<f64x8>(&mut rep, &what, sys, state, &list);
+    }
+    rep.print("staged solve");
+}
+
 #[test]
 fn triaxial_systems_fall_back_to_the_general_path() {
     let mut rep = Report::default();

@@ -188,28 +188,60 @@ pub fn maximise<L: Lane>(
     rejected: L::Mask,
     reject_separated: bool,
 ) -> Maximum<L> {
-    let one = L::splat(1.0);
-    // Keep the start strictly inside; NaN guesses fall back to the middle.
-    let inside = x0.gt(L::splat(1e-12)) & x0.lt(L::splat(1.0 - 1e-12));
-    let mut it = Iteration {
-        x: L::select(inside, x0, L::splat(0.5)),
-        lo: L::splat(0.0),
-        hi: one,
-        dx: one,
-        dx_old: one,
-        n: L::splat(0.0),
-        rejected,
-        active: !rejected,
-    };
-    if it.active.any() {
-        it.update(&objective.eval_first(it.x), reject_separated);
-    }
+    let mut it = Iteration::first(objective, x0, rejected, reject_separated);
     let mut iteration = 1;
     while iteration < MAX_ITERATIONS && it.active.any() {
         iteration += 1;
         it.update(&objective.eval(it.x), reject_separated);
     }
-    Maximum { lambda: it.x, evaluations: it.n, rejected: it.rejected }
+    it.result()
+}
+
+/// The first evaluation of [`maximise`] alone: its result when that evaluation ended every
+/// lane (a certified warm start, or a rejection), `None` when some lane goes on. The same
+/// operations as [`maximise`] up to there, so the same bits.
+#[inline(always)]
+pub fn maximise_first<L: Lane>(
+    objective: &impl Objective<L>,
+    x0: L,
+    reject_separated: bool,
+) -> Option<Maximum<L>> {
+    let it = Iteration::first(objective, x0, L::Mask::from_bool(false), reject_separated);
+    (!it.active.any()).then(|| it.result())
+}
+
+impl<L: Lane> Iteration<L> {
+    /// The iteration after its first evaluation (none when every lane is `rejected`).
+    #[inline(always)]
+    fn first(
+        objective: &impl Objective<L>,
+        x0: L,
+        rejected: L::Mask,
+        reject_separated: bool,
+    ) -> Self {
+        let one = L::splat(1.0);
+        // Keep the start strictly inside; NaN guesses fall back to the middle.
+        let inside = x0.gt(L::splat(1e-12)) & x0.lt(L::splat(1.0 - 1e-12));
+        let mut it = Iteration {
+            x: L::select(inside, x0, L::splat(0.5)),
+            lo: L::splat(0.0),
+            hi: one,
+            dx: one,
+            dx_old: one,
+            n: L::splat(0.0),
+            rejected,
+            active: !rejected,
+        };
+        if it.active.any() {
+            it.update(&objective.eval_first(it.x), reject_separated);
+        }
+        it
+    }
+
+    #[inline(always)]
+    fn result(&self) -> Maximum<L> {
+        Maximum { lambda: self.x, evaluations: self.n, rejected: self.rejected }
+    }
 }
 
 /// A spheroid per lane in the world frame: unit symmetry axis `u`, `a^2` along it, `b^2`
@@ -239,9 +271,10 @@ impl<L: Lane> SpheroidL<L> {
 }
 
 /// The invariants of a pair and the coefficients of `s, p, q` in `l` (see
-/// [`super::spheroid`]).
+/// [`super::spheroid`]); [`Invariants::LEN`] lanes, which the pair pipeline keeps in columns
+/// between the stages of its solve ([`Invariants::to_lanes`]).
 #[derive(Clone, Copy, Debug)]
-struct Invariants<L> {
+pub struct Invariants<L> {
     rr: L,
     /// `|u_A x r|^2`, `|u_B x r|^2`.
     ta: L,
@@ -259,8 +292,26 @@ struct Invariants<L> {
 }
 
 impl<L: Lane> Invariants<L> {
+    /// Lanes of [`Invariants::to_lanes`].
+    pub const LEN: usize = 12;
+
+    /// The fields in a fixed order.
     #[inline(always)]
-    fn new(r: &Vec3L<L>, a: &SpheroidL<L>, b: &SpheroidL<L>) -> Self {
+    pub fn to_lanes(&self) -> [L; 12] {
+        let Invariants { rr, ta, tb, k, e, xa, xb, c, ba2, ds, da, db } = *self;
+        [rr, ta, tb, k, e, xa, xb, c, ba2, ds, da, db]
+    }
+
+    /// The inverse of [`Invariants::to_lanes`].
+    #[inline(always)]
+    pub fn from_lanes(v: [L; 12]) -> Self {
+        let [rr, ta, tb, k, e, xa, xb, c, ba2, ds, da, db] = v;
+        Invariants { rr, ta, tb, k, e, xa, xb, c, ba2, ds, da, db }
+    }
+
+    /// The invariants of the pair `r = r_B - r_A`.
+    #[inline(always)]
+    pub fn new(r: &Vec3L<L>, a: &SpheroidL<L>, b: &SpheroidL<L>) -> Self {
         let w = a.axis.cross(&b.axis);
         let rw = r.dot(&w);
         Invariants {
@@ -276,6 +327,21 @@ impl<L: Lane> Invariants<L> {
             ds: b.b2 - a.b2,
             da: a.a2 - a.b2,
             db: b.a2 - b.b2,
+        }
+    }
+
+    /// The iteration's start: `guess`, or where it is NaN the sphere-equivalent start.
+    #[inline(always)]
+    pub fn start(&self, a: &SpheroidL<L>, b: &SpheroidL<L>, guess: L) -> L {
+        let cold = guess.is_nan();
+        if cold.any() {
+            // Sphere-equivalent start `rho_A / (rho_A + rho_B)`, `rho^2 = rhat^T B^-1 rhat`.
+            let inv_rr = L::splat(1.0) / self.rr.max(L::splat(Real::MIN_POSITIVE));
+            let ra = (a.b2 + self.da * self.xa * self.xa * inv_rr).sqrt();
+            let rb = (b.b2 + self.db * self.xb * self.xb * inv_rr).sqrt();
+            L::select(cold, ra / (ra + rb), guess)
+        } else {
+            guess
         }
     }
 
@@ -430,24 +496,30 @@ pub fn solve_candidates<L: Lane>(
     reject_separated: bool,
 ) -> Result<SolutionL<L>, Rejected<L>> {
     let inv = Invariants::new(r, a, b);
-    let cold = guess.is_nan();
-    let x0 = if cold.any() {
-        // Sphere-equivalent start `rho_A / (rho_A + rho_B)`, `rho^2 = rhat^T B^-1 rhat`.
-        let inv_rr = L::splat(1.0) / inv.rr.max(L::splat(Real::MIN_POSITIVE));
-        let ra = (a.b2 + inv.da * inv.xa * inv.xa * inv_rr).sqrt();
-        let rb = (b.b2 + inv.db * inv.xb * inv.xb * inv_rr).sqrt();
-        L::select(cold, ra / (ra + rb), guess)
-    } else {
-        guess
-    };
+    let x0 = inv.start(a, b, guess);
     let m = maximise(&inv, x0, apart, reject_separated);
+    conclude(&inv, r, &a.axis, &b.axis, guess, apart, &m)
+}
+
+/// The end of [`solve_candidates`] from the maximum `m` of its iteration: `G^-1 r`, or `Err`
+/// when every lane is rejected. `ua`, `ub` are the bodies' axes.
+#[inline(always)]
+pub fn conclude<L: Lane>(
+    inv: &Invariants<L>,
+    r: &Vec3L<L>,
+    ua: &Vec3L<L>,
+    ub: &Vec3L<L>,
+    guess: L,
+    apart: L::Mask,
+    m: &Maximum<L>,
+) -> Result<SolutionL<L>, Rejected<L>> {
     let lambda = L::select(apart, guess, m.lambda);
     if m.rejected.all() {
         return Err(Rejected { lambda, evaluations: m.evaluations });
     }
     Ok(SolutionL {
         lambda,
-        y: inv.g_inverse_r(m.lambda, r, &a.axis, &b.axis),
+        y: inv.g_inverse_r(m.lambda, r, ua, ub),
         iterations: m.evaluations,
         rejected: m.rejected,
     })
