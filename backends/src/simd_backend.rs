@@ -13,8 +13,8 @@ use spherojam_core::LeesEdwards;
 use spherojam_core::SpeciesTable;
 use spherojam_core::State;
 use spherojam_core::backend::Executor;
-use spherojam_core::backend::Pipeline;
 use spherojam_core::backend::lane::Lane;
+use spherojam_core::backend::{PairForce, Pipeline};
 use spherojam_core::{
     ForceBackend, ForceOutput, ForceTotals, System, Totals,
     backend::{BlockedTotals, EllipsoidFrames, Frames, SpheroidFrames, TOTALS_BLOCK, serial_pairs},
@@ -63,17 +63,39 @@ pub fn simd_pairs<L: Lane>(
     which: Totals,
 ) -> ForceTotals {
     let mut totals = BlockedTotals::new(which);
-    pipeline.run::<L>(&frames.0, sys, state, pairs, |k, ei, ej, p| {
-        let (i, j) = (ei as usize, ej as usize);
-        out.force[i] += p.f_i;
-        out.force[j] -= p.f_i;
-        out.torque[i] += p.tau_i;
-        out.torque[j] += p.tau_j;
-        out.contacts[i] += 1;
-        out.contacts[j] += 1;
-        totals.add(k, p, ei, ej);
-    });
+    let t = &mut totals;
+    // One pipeline per `which`, so that the guard's reads only what it sums.
+    let (f, pl) = (&frames.0, pipeline);
+    match which {
+        Totals::All => pl.run::<L>(f, sys, state, pairs, |k, i, j, p| {
+            scatter(out, t, k, i, j, p, Totals::All);
+        }),
+        Totals::Guard => pl.run::<L>(f, sys, state, pairs, |k, i, j, p| {
+            scatter(out, t, k, i, j, p, Totals::Guard);
+        }),
+    }
     totals.finish()
+}
+
+/// The serial scatter of one pair (the operations of [`serial_pairs`]) and its totals.
+#[inline(always)]
+fn scatter(
+    out: &mut ForceOutput,
+    totals: &mut BlockedTotals,
+    k: usize,
+    ei: u32,
+    ej: u32,
+    p: &PairForce,
+    which: Totals,
+) {
+    let (i, j) = (ei as usize, ej as usize);
+    out.force[i] += p.f_i;
+    out.force[j] -= p.f_i;
+    out.torque[i] += p.tau_i;
+    out.torque[j] += p.tau_j;
+    out.contacts[i] += 1;
+    out.contacts[j] += 1;
+    totals.add_summing(k, p, ei, ej, which);
 }
 
 /// The `simd` backend, generic over the lane type (`simd` is `SimdBackend<SimdLane>`).

@@ -208,13 +208,22 @@ impl BlockedTotals {
     /// Adds the pair at list index `index` (increasing from call to call).
     #[inline(always)]
     pub fn add(&mut self, index: usize, p: &PairForce, i: u32, j: u32) {
+        self.add_summing(index, p, i, j, self.which);
+    }
+
+    /// [`BlockedTotals::add`] with `which` (the one given to [`BlockedTotals::new`]) from the
+    /// caller: a caller that fixes it at compile time lets the fields of `p` that the guard
+    /// does not read go unloaded.
+    #[inline(always)]
+    pub fn add_summing(&mut self, index: usize, p: &PairForce, i: u32, j: u32, which: Totals) {
+        debug_assert_eq!(which, self.which);
         let b = index / TOTALS_BLOCK;
         if b != self.current {
             self.total.merge(&self.block);
             self.block = ForceTotals::default();
             self.current = b;
         }
-        self.block.add(p, i, j, self.which);
+        self.block.add(p, i, j, which);
     }
 
     /// The totals. (A block without contacts adds exact zeros, so skipping it is the same.)
