@@ -12,6 +12,7 @@ use rayon::prelude::*;
 use spherojam_core::LeesEdwards;
 use spherojam_core::SpeciesTable;
 use spherojam_core::State;
+use spherojam_core::Vec3;
 use spherojam_core::backend::Executor;
 use spherojam_core::backend::lane::Lane;
 use spherojam_core::backend::{PairForce, Pipeline};
@@ -64,14 +65,18 @@ pub fn simd_pairs<L: Lane>(
 ) -> ForceTotals {
     let mut totals = BlockedTotals::new(which);
     let t = &mut totals;
+    // One length for the three, so that an index checked against one is checked for all.
+    let n = out.force.len();
+    let (force, torque, contacts) =
+        (&mut out.force[..], &mut out.torque[..n], &mut out.contacts[..n]);
     // One pipeline per `which`, so that the guard's reads only what it sums.
     let (f, pl) = (&frames.0, pipeline);
     match which {
         Totals::All => pl.run::<L>(f, sys, state, pairs, |k, i, j, p| {
-            scatter(out, t, k, i, j, p, Totals::All);
+            scatter((force, torque, contacts), t, k, i, j, p, Totals::All);
         }),
         Totals::Guard => pl.run::<L>(f, sys, state, pairs, |k, i, j, p| {
-            scatter(out, t, k, i, j, p, Totals::Guard);
+            scatter((force, torque, contacts), t, k, i, j, p, Totals::Guard);
         }),
     }
     totals.finish()
@@ -80,7 +85,7 @@ pub fn simd_pairs<L: Lane>(
 /// The serial scatter of one pair (the operations of [`serial_pairs`]) and its totals.
 #[inline(always)]
 fn scatter(
-    out: &mut ForceOutput,
+    (force, torque, contacts): (&mut [Vec3], &mut [Vec3], &mut [u32]),
     totals: &mut BlockedTotals,
     k: usize,
     ei: u32,
@@ -89,12 +94,12 @@ fn scatter(
     which: Totals,
 ) {
     let (i, j) = (ei as usize, ej as usize);
-    out.force[i] += p.f_i;
-    out.force[j] -= p.f_i;
-    out.torque[i] += p.tau_i;
-    out.torque[j] += p.tau_j;
-    out.contacts[i] += 1;
-    out.contacts[j] += 1;
+    force[i] += p.f_i;
+    force[j] -= p.f_i;
+    torque[i] += p.tau_i;
+    torque[j] += p.tau_j;
+    contacts[i] += 1;
+    contacts[j] += 1;
     totals.add_summing(k, p, ei, ej, which);
 }
 

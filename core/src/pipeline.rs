@@ -211,11 +211,8 @@ impl Pipeline {
         if let Some(st) = &mut c.stats {
             (st.listed, st.lanes) = (st.listed + pairs.len() as u64, L::LANES as u64);
         }
-        let pos = &state.pos;
-        let bound = |i: u32| {
-            let f = &frames[i as usize];
-            f.a2.max(f.b2)
-        };
+        // One length for both, so that an index checked against one is checked for the other.
+        let pos = &state.pos[..frames.len()];
         let len = pairs.len();
         // The block's candidates so far (a local: `c.n` in memory would chain every entry's
         // compaction through a store and a load).
@@ -223,29 +220,27 @@ impl Pipeline {
         let mut base = 0;
         while base < len {
             let m = (len - base).min(L::LANES);
-            let at = |k: usize| pairs[base + k.min(m - 1)];
+            let chunk = &pairs[base..base + m];
+            let at = |k: usize| chunk[k.min(m - 1)];
             let d = Vec3L::<L>::from_fn(|k| {
                 let e = at(k);
                 pos[e.j as usize] - pos[e.i as usize]
             });
             let (r, image) = sys.boxx.minimum_image_lanes(&d);
-            let apart = kernel::bounding_spheres_apart(
-                &r,
-                L::from_fn(|k| bound(at(k).i)),
-                L::from_fn(|k| bound(at(k).j)),
-            );
+            // The squared bounding radii, `max(a^2, b^2)` in lanes (`Lane::max` is `f64::max`).
+            let bound = |body: fn(&PairEntry) -> u32| {
+                let frame = |k: usize| &frames[body(&at(k)) as usize];
+                L::from_fn(|k| frame(k).a2).max(L::from_fn(|k| frame(k).b2))
+            };
+            let apart = kernel::bounding_spheres_apart(&r, bound(|e| e.i), bound(|e| e.j));
             // Branch-free compaction: every entry is written to the next free slot, which
             // only a survivor keeps; every `mu` is set to "apart" (the solve overwrites the
             // candidates').
-            let mut lanes = [[0.0; MAX_LANES]; 4];
-            for (out, v) in lanes.iter_mut().zip([r.x, r.y, r.z, image]) {
-                v.write(out);
-            }
             for k in 0..m {
                 pairs[base + k].mu = Real::INFINITY;
-                (c.idx[n], c.image[n]) = (base + k, lanes[3][k]);
+                (c.idx[n], c.image[n]) = (base + k, image.extract(k));
                 (c.col[R][n], c.col[R + 1][n], c.col[R + 2][n]) =
-                    (lanes[0][k], lanes[1][k], lanes[2][k]);
+                    (r.x.extract(k), r.y.extract(k), r.z.extract(k));
                 n += usize::from(!apart.test(k));
                 if n == BLOCK {
                     (c.n, n) = (n, 0);
@@ -417,7 +412,7 @@ impl Columns {
         }
         if cd {
             // The motion of the contacts only (stage 2's time).
-            let (v, w) = (&state.vel, &state.omega);
+            let (v, w) = (&state.vel, &state.omega[..state.vel.len()]);
             for c in 0..nc {
                 let e = &pairs[self.idx[c]];
                 let (i, j) = (e.i as usize, e.j as usize);
