@@ -273,6 +273,8 @@ impl Columns {
         emit: &mut impl FnMut(usize, u32, u32, &PairForce),
     ) {
         let n = self.n;
+        // (`p < n <= BLOCK` below then needs no bounds check against the columns.)
+        assert!(0 < n && n <= BLOCK);
         let model = &sys.model;
         let cd = model.dissipation == Dissipation::Contact && model.k_d != 0.0;
         let mut t = self.now();
