@@ -10,10 +10,13 @@
 //! 2. per full block, **gather** the candidates' bodies and warm starts into columns, so that
 //!    their cache misses overlap (and, for contact dissipation, after stage 3 the velocities of
 //!    the contacts only);
-//! 3. **solve** `lambda`, `G^-1 r` and `mu` on full vectors of candidates
-//!    ([`kernel::solve_spheroids`], one evaluation for a certified warm start), then update
-//!    each entry's `lambda` and `mu` and **pack** the contacts (`mu < 1`, or NaN, as
-//!    `pair_force`) to the front of the columns;
+//! 3. **solve** `lambda`, `G^-1 r` and `mu` on full vectors of candidates (the operations of
+//!    [`kernel::solve_candidates`], one evaluation for a certified warm start) in passes over
+//!    the block, so that the out-of-order core overlaps independent vectors: invariants and
+//!    start, the first evaluation, then `G^-1 r` and `mu`, or a vector's whole solve again
+//!    when a lane of it needs more evaluations; then update each entry's `lambda` and `mu`
+//!    and **pack** the contacts (`mu < 1`, or NaN, as `pair_force`) to the front of the
+//!    columns, without a branch;
 //! 4. **assemble** levers, energy, elastic and dissipative forces and torques on full vectors
 //!    of contacts only;
 //! 5. **emit** each contact in list order.

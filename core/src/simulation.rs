@@ -172,48 +172,17 @@ impl Kick<'_> {
         (c, Vec3L::from_fn(|m| self.torque[i + m]))
     }
 
-    /// The first half step's rotation ([`RigidL::kick_rotate`]) of the chunk's particles.
+    /// The first half step's rotation ([`RigidL::kick_rotate`]) of the chunk's particles from
+    /// their angular velocities `omega`; `fused`, after the second half kick of the step before
+    /// ([`RigidL::spin_kick_rotate`]: `omega` from the momenta `spin`, and written), the bits of
+    /// [`Kick::spin`] and then the rotation.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     fn rotate<L: Lane>(
         &self,
         from: usize,
         dt: Real,
-        omega: &[Vec3],
-        quat: &mut [Quat],
-        spin: &mut [Vec3],
-        pquat: &mut [Quat],
-        pomega: &mut [Vec3],
-    ) -> usize {
-        let mut k = from;
-        while k + L::LANES <= quat.len() {
-            let i = self.first + k;
-            let (c, torque) = self.inputs::<L>(i);
-            let (q, l, w) = c.kick_rotate(
-                QuatL::from_fn(|m| quat[k + m]),
-                &Vec3L::from_fn(|m| omega[k + m]),
-                &torque,
-                self.h,
-                dt,
-            );
-            for m in 0..L::LANES {
-                (quat[k + m], pquat[k + m]) = (q.extract(m), q.extract(m));
-                (spin[k + m], pomega[k + m]) = (l.extract(m), w.extract(m));
-            }
-            k += L::LANES;
-        }
-        k
-    }
-
-    /// The second half kick's angular velocities and the next step's rotation
-    /// ([`RigidL::spin_kick_rotate`]) of the chunk's particles: [`Kick::spin`], then
-    /// [`Kick::rotate`], bit for bit.
-    #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
-    fn spin_rotate<L: Lane>(
-        &self,
-        from: usize,
-        dt: Real,
+        fused: bool,
         omega: &mut [Vec3],
         quat: &mut [Quat],
         spin: &mut [Vec3],
@@ -224,17 +193,20 @@ impl Kick<'_> {
         while k + L::LANES <= quat.len() {
             let i = self.first + k;
             let (c, torque) = self.inputs::<L>(i);
-            let (w, (q, l, pw)) = c.spin_kick_rotate(
-                QuatL::from_fn(|m| quat[k + m]),
-                &Vec3L::from_fn(|m| spin[k + m]),
-                &torque,
-                self.h,
-                dt,
-            );
+            let q = QuatL::from_fn(|m| quat[k + m]);
+            let (q, l, w) = if fused {
+                let spin = Vec3L::from_fn(|m| spin[k + m]);
+                let (w, rotated) = c.spin_kick_rotate(q, &spin, &torque, self.h, dt);
+                for m in 0..L::LANES {
+                    omega[k + m] = w.extract(m);
+                }
+                rotated
+            } else {
+                c.kick_rotate(q, &Vec3L::from_fn(|m| omega[k + m]), &torque, self.h, dt)
+            };
             for m in 0..L::LANES {
-                omega[k + m] = w.extract(m);
                 (quat[k + m], pquat[k + m]) = (q.extract(m), q.extract(m));
-                (spin[k + m], pomega[k + m]) = (l.extract(m), pw.extract(m));
+                (spin[k + m], pomega[k + m]) = (l.extract(m), w.extract(m));
             }
             k += L::LANES;
         }
@@ -710,9 +682,9 @@ impl Simulation {
                         vel[k] += f.force[first + k] * rigid[species[first + k] as usize].h_over_m;
                     }
                     if first_half {
-                        let k = kick
-                            .spin_rotate::<IntegratorLane>(0, dt, omega, quat, spin, pquat, pomega);
-                        kick.spin_rotate::<Real>(k, dt, omega, quat, spin, pquat, pomega);
+                        let (q, p) = (&mut *pquat, &mut *pomega);
+                        let k = kick.rotate::<IntegratorLane>(0, dt, true, omega, quat, spin, q, p);
+                        kick.rotate::<Real>(k, dt, true, omega, quat, spin, q, p);
                     } else {
                         let k = kick.spin::<IntegratorLane>(0, quat, spin, omega);
                         kick.spin::<Real>(k, quat, spin, omega);
@@ -739,9 +711,10 @@ impl Simulation {
                     }
                     // Rotation in lanes of particles, the rest one at a time.
                     if !second {
+                        let (q, p) = (&mut *pquat, &mut *pomega);
                         let k =
-                            kick.rotate::<IntegratorLane>(0, dt, omega, quat, spin, pquat, pomega);
-                        kick.rotate::<Real>(k, dt, omega, quat, spin, pquat, pomega);
+                            kick.rotate::<IntegratorLane>(0, dt, false, omega, quat, spin, q, p);
+                        kick.rotate::<Real>(k, dt, false, omega, quat, spin, q, p);
                     }
                 }
             }));
