@@ -492,9 +492,11 @@ fn simd_tail_and_short_lists() {
 /// Contract of the pipeline's staged solve: a vector whose lanes all end at their first
 /// evaluation (certified warm starts, rejections) is finished from the first pass, any other
 /// solved whole again, with the bits of `serial` either way. Checked with no entry, every
-/// entry and every 3rd, 5th or 7th entry cold-started (`lambda` NaN, which takes several
-/// evaluations), so that blocks hold finished and unfinished vectors side by side, for each
-/// lane width, on a list whose length is not a multiple of the lanes.
+/// entry, every 3rd, 5th or 7th entry, and all but every 4th or 8th entry cold-started
+/// (`lambda` NaN, which takes several evaluations): blocks with finished and unfinished
+/// vectors side by side, and vectors with one lane, all lanes or no lane converged at the
+/// first evaluation, for each lane width, on a list whose length is not a multiple of the
+/// lanes.
 #[test]
 fn staged_solve_mixes_finished_and_unfinished_vectors() {
     let mut rep = Report::default();
@@ -503,16 +505,19 @@ fn staged_solve_mixes_finished_and_unfinished_vectors() {
     let all = sim.list.pairs();
     let len = all.len() - all.len() % 8 - 3;
     assert!(len > 130, "only {len} pairs: fewer than two blocks");
-    for every in [0, 1, 3, 5, 7] {
+    // `(period, cold)`: entry `k` is cold when `(k % period == 0) == cold`.
+    for (period, cold) in
+        [(1, false), (1, true), (3, true), (5, true), (7, true), (4, false), (8, false)]
+    {
         let list: Vec<PairEntry> = all[..len]
             .iter()
             .enumerate()
             .map(|(k, e)| {
-                let cold = every != 0 && k % every == 0;
-                PairEntry { lambda: if cold { f64::NAN } else { e.lambda }, ..*e }
+                let nan = (k % period == 0) == cold;
+                PairEntry { lambda: if nan { f64::NAN } else { e.lambda }, ..*e }
             })
             .collect();
-        let what = format!("every {every}th entry cold");
+        let what = format!("entries k % {period} == 0 cold: {cold}");
         check_list::<f64>(&mut rep, &what, sys, state, &list);
         check_list::<f64x4>(&mut rep, &what, sys, state, &list);
         check_list::<f64x8>(&mut rep, &what, sys, state, &list);
