@@ -217,7 +217,9 @@ impl BlockedTotals {
     #[inline(always)]
     pub fn add_summing(&mut self, index: usize, p: &PairForce, i: u32, j: u32, which: Totals) {
         debug_assert_eq!(which, self.which);
-        let b = index / TOTALS_BLOCK;
+        // The guard's count and maximum (ties keep the earlier pair) come out the same
+        // whatever the blocks, so it needs none.
+        let b = if which == Totals::Guard { self.current } else { index / TOTALS_BLOCK };
         if b != self.current {
             self.total.merge(&self.block);
             self.block = ForceTotals::default();
