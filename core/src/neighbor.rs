@@ -17,6 +17,7 @@
 //! the offset, so sheared images are found. Entries keep per-pair state: the last `lambda`
 //! (warm start of the contact solve, carried across rebuilds) and the last `mu`.
 
+use crate::contact::lane::{Lane, Vec3L};
 use crate::lees_edwards::{BoxError, LeesEdwards};
 use crate::math::{Real, Vec3, floor};
 use crate::species::SpeciesTable;
@@ -161,16 +162,31 @@ impl NeighborList {
         // `merge_largest(top, (d, 0))` per particle, in the cheaper form of a scan (NaN
         // compares false and is skipped, as there).
         let (mut d1, mut d2) = (0.0, 0.0);
-        for (p, r) in pos.iter().zip(&self.ref_pos[first..first + pos.len()]) {
-            let mut u = p - r;
-            u.x -= e * r.y;
-            let d = boxx.minimum_image(&u).0.norm_squared();
+        let mut scan = |d: Real| {
             if d > d1 {
                 d2 = d1;
                 d1 = d;
             } else if d > d2 {
                 d2 = d;
             }
+        };
+        let u = |p: &Vec3, r: &Vec3| {
+            let mut u = p - r;
+            u.x -= e * r.y;
+            u
+        };
+        // The minimum images in lanes (the bits of the scalar one), the rest one at a time.
+        type L = crate::integrate::IntegratorLane;
+        let refs = &self.ref_pos[first..first + pos.len()];
+        let (p4, r4) = (pos.chunks_exact(L::LANES), refs.chunks_exact(L::LANES));
+        let (pt, rt) = (p4.remainder(), r4.remainder());
+        for (p, r) in p4.zip(r4) {
+            let d = Vec3L::<L>::from_fn(|m| u(&p[m], &r[m]));
+            let d = boxx.minimum_image_lanes(&d).0.norm_squared();
+            (0..L::LANES).for_each(|m| scan(d.extract(m)));
+        }
+        for (p, r) in pt.iter().zip(rt) {
+            scan(boxx.minimum_image(&u(p, r)).0.norm_squared());
         }
         (d1, d2)
     }
@@ -426,6 +442,34 @@ mod tests {
             assert_eq!(merge_largest(b, a), expected, "cut {cut}");
         }
         assert_eq!(merge_largest((0.5, 0.5), (Real::NAN, 0.0)), (0.5, 0.5));
+    }
+
+    /// The scan in lanes gives the bits of the scalar minimum image and norm: on a sheared box,
+    /// displacements beyond half the box, a length that is not a multiple of the lanes.
+    #[test]
+    fn largest_displacements_in_lanes_are_the_scalar_bits() {
+        use crate::rng::{Xoshiro256pp, uniform_in};
+        let mut boxx = LeesEdwards::new(Vec3::new(7.3, 9.1, 8.7), 1e-3).unwrap();
+        boxx.set_strain(0.37);
+        let mut rng = Xoshiro256pp::new(3);
+        let n = 4 * 5 + 3;
+        let mut point = |lo: Real, hi: Real| Vec3::from_fn(|_, _| uniform_in(&mut rng, lo, hi));
+        let mut list = NeighborList::new(0.3);
+        list.ref_pos = (0..n).map(|_| point(0.0, 9.0)).collect();
+        list.ref_strain = 0.11;
+        let pos: alloc::vec::Vec<Vec3> = (0..n).map(|_| point(-3.0, 12.0)).collect();
+        let e = boxx.strain() - list.ref_strain;
+        let mut d: alloc::vec::Vec<Real> = (0..n)
+            .map(|k| {
+                let (p, r) = (pos[k], list.ref_pos[k]);
+                let mut u = p - r;
+                u.x -= e * r.y;
+                boxx.minimum_image(&u).0.norm_squared()
+            })
+            .collect();
+        d.sort_by(|a, b| b.total_cmp(a));
+        let got = list.largest_displacements(&pos, 0, &boxx);
+        assert_eq!((got.0.to_bits(), got.1.to_bits()), (d[0].to_bits(), d[1].to_bits()));
     }
 
     /// Contract of the co-moving rebuild criterion (module doc): whenever a sheared and

@@ -689,10 +689,10 @@ impl Simulation {
                         let k = kick.spin::<IntegratorLane>(0, quat, spin, omega);
                         kick.spin::<Real>(k, quat, spin, omega);
                     }
-                    for k in 0..vel.len() {
-                        if bad.is_none() && !finite(&pos[k], &vel[k], &omega[k]) {
-                            *bad = Some(first + k);
-                        }
+                    // One pass without a branch per particle; the first bad one only if any.
+                    let ok = |k: usize| finite(&pos[k], &vel[k], &omega[k]);
+                    if !(0..vel.len()).fold(true, |all, k| all & ok(k)) {
+                        *bad = (0..vel.len()).find(|&k| !ok(k)).map(|k| first + k);
                     }
                 }
                 if first_half {
