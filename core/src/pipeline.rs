@@ -319,6 +319,7 @@ impl Columns {
             }
             x0.write(&mut col[X0][base..]);
         }
+        // (The lanes written out: `array::from_fn` here was a call and a copy through memory.)
         let invariants = |col: &[[Real; SLOTS]], base: usize| {
             let ld = |q: usize| L::read(&col[INV + q][base..]);
             Invariants::from_lanes([
