@@ -287,8 +287,13 @@ impl<L: Lane> RigidL<L> {
         torque: &Vec3L<L>,
         h: Real,
     ) -> Vec3L<L> {
-        let l = *l + rot.tr_mul_vec(torque).scale(L::splat(h));
-        rot.mul_vec(&l.component_mul(&self.rate))
+        self.angular_velocity(rot, l, &rot.tr_mul_vec(torque).scale(L::splat(h)))
+    }
+
+    /// `R I_body^-1 (l + tq)`: the angular velocity after a half kick `tq = h R^T tau`.
+    #[inline(always)]
+    fn angular_velocity(&self, rot: &Mat3L<L>, l: &Vec3L<L>, tq: &Vec3L<L>) -> Vec3L<L> {
+        rot.mul_vec(&(*l + *tq).component_mul(&self.rate))
     }
 
     /// The rotational part of the first half of a velocity-Verlet step: the half kick
@@ -325,7 +330,7 @@ impl<L: Lane> RigidL<L> {
     ) -> (Vec3L<L>, Rotated<L>) {
         let rot = q.to_matrix();
         let tq = rot.tr_mul_vec(torque).scale(L::splat(h));
-        let omega = rot.mul_vec(&(*spin + tq).component_mul(&self.rate));
+        let omega = self.angular_velocity(&rot, spin, &tq);
         (omega, self.rotate_from(q, &rot, &omega, &tq, torque, h, dt))
     }
 
