@@ -11,7 +11,15 @@
 //! does. Either way each particle's sum has the serial operations in the serial order, so the
 //! result is bit-identical to `serial` whatever the cut; the guard's totals (a count and a
 //! maximum with the earliest pair winning ties) do not depend on the order at all.
+//!
+//! The load is balanced by stealing: each segment is cut into chunks of [`CHUNK`] entries,
+//! which its owner solves and scatters from the front. A task done with its own segment takes
+//! chunks of the others from their back and only solves them, keeping each overlapping pair's
+//! forces and the chunk's guard totals; the owner, once it meets the stolen chunks, applies
+//! them in list order with the same operations. (A core slowed by the host or a denser segment
+//! no longer holds the other thread idle at the join.)
 
+use crate::rayon_backend::Gather;
 use rayon::prelude::*;
 use spherojam_core::State;
 use spherojam_core::backend::{Frames, PairForce, Pipeline, pair_force};
@@ -20,6 +28,8 @@ use spherojam_core::math::Vec3;
 use spherojam_core::{ForceOutput, ForceTotals, System, Totals};
 use spherojam_core::{NeighborList, PairEntry};
 use std::cell::RefCell;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::thread::LocalKey;
 
 use crate::simd_backend::SimdLane;
@@ -76,6 +86,11 @@ pub(crate) struct Segments {
     items: Vec<u32>,
     /// Passes run (the stamp of this pass's records).
     passes: u64,
+    /// The thieves' result slots, one per chunk, kept from pass to pass.
+    found: Vec<Vec<(u32, Gather)>>,
+    /// Chunks each task first takes from the next segment (0; tests set it to make the
+    /// owners replay stolen chunks).
+    presteal: usize,
 }
 
 impl Segments {
@@ -182,9 +197,10 @@ impl Segments {
     }
 
     /// The pair pass of the guard-only evaluation of `n` particles on the current rayon pool:
-    /// `pass` per segment with the direct scatter, then the boundary particles' sums continued
-    /// in pair order, split evenly over as many tasks as there are segments. Writes every
-    /// entry of `out`; returns the guard's totals.
+    /// `pass` per segment with the direct scatter (chunks stolen from its back applied by its
+    /// owner in order), then the boundary particles' sums continued in pair order, split
+    /// evenly over as many tasks as there are segments. Writes every entry of `out`; returns
+    /// the guard's totals.
     pub(crate) fn scatter(
         &mut self,
         pass: &(impl SegmentPass + Sync),
@@ -208,46 +224,86 @@ impl Segments {
             start,
             items,
             passes,
+            found,
+            presteal,
             ..
         } = self;
         let (count, now) = (particles.len() - 1, *passes);
-        // Disjoint slices per segment: its particles' outputs, its entries, the accumulators
-        // of the boundary particles it comes first for, and its record slots.
+        // The chunks of every segment, in list order, each with its own slot for the results
+        // of a thief; `chunk_at[s]..chunk_at[s + 1]` are segment `s`'s.
+        let mut chunk_at = Vec::with_capacity(count + 1);
+        let mut chunks = Vec::new();
+        found.resize_with(list.pairs().len().div_ceil(CHUNK) + count, Vec::new);
+        let (mut es, mut fs) = (list.pairs_mut(), &mut found[..]);
+        for s in 0..count {
+            chunk_at.push(chunks.len());
+            let (e0, e1) = core::mem::take(&mut es).split_at_mut(cuts[s + 1] - cuts[s]);
+            es = e1;
+            for (k, entries) in e0.chunks_mut(CHUNK).enumerate() {
+                let (f0, f1) = core::mem::take(&mut fs).split_first_mut().expect("a slot");
+                fs = f1;
+                let work =
+                    Chunk { entries, found: f0, totals: ForceTotals::default(), done: false };
+                chunks.push((k * CHUNK, Mutex::new(work)));
+            }
+        }
+        chunk_at.push(chunks.len());
+        // Per segment, its chunks not yet claimed: `front..back`, packed as `front | back << 32`.
+        let claims: Vec<AtomicU64> = (0..count)
+            .map(|s| AtomicU64::new(((chunk_at[s + 1] - chunk_at[s]) as u64) << 32))
+            .collect();
+        // Disjoint slices per segment: its particles' outputs, the accumulators of the
+        // boundary particles it comes first for, and its record slots.
         let mut tasks = Vec::with_capacity(count);
         let (mut f, mut t, mut c) =
             (&mut out.force[..], &mut out.torque[..], &mut out.contacts[..]);
-        let (mut es, mut ac, mut rs) = (list.pairs_mut(), &mut acc[..], &mut records[..]);
+        let (mut ac, mut rs) = (&mut acc[..], &mut records[..]);
         for s in 0..count {
-            let (np, ne) = (particles[s + 1] - particles[s], cuts[s + 1] - cuts[s]);
+            let np = particles[s + 1] - particles[s];
             let na = acc_start[s + 1] - acc_start[s];
             let nr = record_start[s + 1] - record_start[s];
             let (f0, f1) = core::mem::take(&mut f).split_at_mut(np);
             let (t0, t1) = core::mem::take(&mut t).split_at_mut(np);
             let (c0, c1) = core::mem::take(&mut c).split_at_mut(np);
-            let (e0, e1) = core::mem::take(&mut es).split_at_mut(ne);
             let (a0, a1) = core::mem::take(&mut ac).split_at_mut(na);
             let (r0, r1) = core::mem::take(&mut rs).split_at_mut(nr);
-            (f, t, c, es, ac, rs) = (f1, t1, c1, e1, a1, r1);
-            tasks.push((s, f0, t0, c0, e0, a0, r0));
+            (f, t, c, ac, rs) = (f1, t1, c1, a1, r1);
+            tasks.push((s, f0, t0, c0, a0, r0));
         }
-        let (first, slot, dest) = (&first[..], &slot[..], &dest[..]);
+        let (first, slot, dest, presteal) = (&first[..], &slot[..], &dest[..], *presteal);
+        let (chunks, claims, chunk_at) = (&chunks[..], &claims[..], &chunk_at[..]);
+        // Solves a chunk of segment `victim` claimed from the back into its slot.
+        let steal = |victim: usize| -> bool {
+            let Some(k) = claim(&claims[victim], Claim::Back) else { return false };
+            let mut w = chunks[chunk_at[victim] + k].1.lock().expect("chunk");
+            let Chunk { entries, found, totals, done } = &mut *w;
+            found.clear();
+            pass.run(entries, |idx, i, j, p| {
+                totals.add(p, i, j, Totals::Guard);
+                found.push((idx as u32, Gather::from(p)));
+            });
+            *done = true;
+            true
+        };
         let totals: Vec<ForceTotals> = tasks
             .into_par_iter()
-            .map(|(s, f, t, c, entries, acc, rec)| {
+            .map(|(s, f, t, c, acc, rec)| {
+                // (Tests: take chunks of the next segment first, so that its owner replays.)
+                for _ in 0..presteal {
+                    steal((s + 1) % count);
+                }
                 f.fill(Vec3::zeros());
                 t.fill(Vec3::zeros());
                 c.fill(0);
                 acc.fill((Vec3::zeros(), Vec3::zeros(), 0));
                 let (a, a0, r0) = (particles[s], acc_start[s], record_start[s]);
                 let dest = &dest[cuts[s]..cuts[s + 1]];
-                let s = s as u32;
-                let mut tot = ForceTotals::default();
-                pass.run(entries, |idx, ei, ej, p| {
-                    tot.add(p, ei, ej, Totals::Guard);
+                let own = s as u32;
+                // The serial scatter's operations on entry `idx` of the segment, or a record.
+                let mut apply = |idx: usize, ei: u32, ej: u32, p: &Gather| {
                     let (i, j) = (ei as usize, ej as usize);
                     // `i` is in this segment; a `j` beyond it is a boundary particle.
                     let (fi, fj) = (first[i], first[j]);
-                    // The serial scatter's operations, or a record of them.
                     if fi == NONE {
                         (f[i - a], t[i - a], c[i - a]) =
                             (f[i - a] + p.f_i, t[i - a] + p.tau_i, c[i - a] + 1);
@@ -258,14 +314,46 @@ impl Segments {
                     if fj == NONE {
                         (f[j - a], t[j - a], c[j - a]) =
                             (f[j - a] - p.f_i, t[j - a] + p.tau_j, c[j - a] + 1);
-                    } else if fj == s {
+                    } else if fj == own {
                         let q = &mut acc[slot[j] as usize - a0];
                         *q = (q.0 - p.f_i, q.1 + p.tau_j, q.2 + 1);
                     } else {
                         rec[dest[idx][1] as usize - r0] =
                             Record { f: -p.f_i, t: p.tau_j, pass: now };
                     }
-                });
+                };
+                let mut tot = ForceTotals::default();
+                // Own chunks from the front, in list order, as long as no thief took them.
+                let mine = &chunks[chunk_at[s]..chunk_at[s + 1]];
+                let mut k = 0;
+                while claim(&claims[s], Claim::Front).is_some() {
+                    let (at, work) = &mine[k];
+                    let mut w = work.lock().expect("chunk");
+                    pass.run(w.entries, |idx, i, j, p| {
+                        tot.add(p, i, j, Totals::Guard);
+                        apply(at + idx, i, j, &Gather::from(p));
+                    });
+                    k += 1;
+                }
+                // Then help the others, and last replay the chunks thieves took, in order.
+                for victim in (s + 1..count).chain(0..s) {
+                    while steal(victim) {}
+                }
+                for (at, work) in &mine[k..] {
+                    let w = loop {
+                        let w = work.lock().expect("chunk");
+                        if w.done {
+                            break w;
+                        }
+                        drop(w);
+                        std::thread::yield_now();
+                    };
+                    for &(idx, ref p) in w.found.iter() {
+                        let e = &w.entries[idx as usize];
+                        apply(at + idx as usize, e.i, e.j, p);
+                    }
+                    tot.merge(&w.totals);
+                }
                 tot
             })
             .collect();
@@ -306,6 +394,46 @@ impl Segments {
     }
 }
 
+/// List entries per chunk, the unit of the load balance: a pool thread that is done with its
+/// own segment solves chunks of another from its back (about 15 us each at N = 16384).
+const CHUNK: usize = 256;
+
+/// A chunk of a segment: its entries and, when a thief solved it, the overlapping pairs
+/// (index in the chunk, forces) and their guard totals, which the owner then applies.
+struct Chunk<'a> {
+    entries: &'a mut [PairEntry],
+    found: &'a mut Vec<(u32, Gather)>,
+    totals: ForceTotals,
+    done: bool,
+}
+
+/// Which end of a segment's unclaimed chunks a claim takes.
+#[derive(Clone, Copy, PartialEq)]
+enum Claim {
+    /// The owner's next chunk.
+    Front,
+    /// A thief's.
+    Back,
+}
+
+/// Claims a chunk of `front..back` (packed as `front | back << 32`): its index, or `None`
+/// when none is left.
+fn claim(range: &AtomicU64, end: Claim) -> Option<usize> {
+    let mut v = range.load(Ordering::Acquire);
+    loop {
+        let (front, back) = (v & u64::from(u32::MAX), v >> 32);
+        if front >= back {
+            return None;
+        }
+        let (next, k) =
+            if end == Claim::Front { (v + 1, front) } else { (v - (1 << 32), back - 1) };
+        match range.compare_exchange_weak(v, next, Ordering::AcqRel, Ordering::Acquire) {
+            Ok(_) => return Some(k as usize),
+            Err(now) => v = now,
+        }
+    }
+}
+
 /// The pair pass of one segment: every entry's contact, calling `emit(index, i, j, force)` for
 /// each pair that overlaps, in list order, and updating the entries as `pair_force` does.
 pub(crate) trait SegmentPass {
@@ -340,6 +468,66 @@ impl<F: Frames> SegmentPass for ScalarPass<'_, F> {
         for (k, e) in pairs.iter_mut().enumerate() {
             if let Some(p) = pair_force(self.frames, self.sys, self.state, e) {
                 emit(k, e.i, e.j, &p);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use spherojam_core::backend::SpheroidFrames;
+    use spherojam_core::{
+        DEFAULT_SKIN, ForceBackend, Mixture, Model, SerialBackend, sheared_mixture,
+    };
+
+    fn bits(v: &[Vec3]) -> Vec<u64> {
+        v.iter().flat_map(|x| x.iter().map(|c| c.to_bits())).collect()
+    }
+
+    /// Contract: the segmented scatter gives the serial forces, torques, contact counts, guard
+    /// totals and list state whichever chunks thieves take. Every task first takes `presteal`
+    /// chunks from the back of the next segment (none, one, three, all), so owners replay
+    /// stolen chunks, some while the thief is still at them; 2, 3 and 5 segments on three
+    /// threads, several passes on one cut (the records' stamps).
+    #[test]
+    fn stolen_chunks_give_the_serial_bits() {
+        let mix = Mixture::new(1024, 0.66, 1.3);
+        let (sys, state) = sheared_mixture(&mix, Model::default(), 1e-3, 7).unwrap();
+        let n = state.len();
+        let mut list = NeighborList::new(DEFAULT_SKIN);
+        let mut serial = SerialBackend::new();
+        serial.rebuild_list(&mut list, &state, &sys.species, &sys.boxx);
+        let (mut ref_list, mut ref_out) = (list.clone(), ForceOutput::default());
+        let t_ref = serial.compute(&sys, &state, &mut ref_list, &mut ref_out, Totals::Guard);
+        let mut frames = SpheroidFrames::default();
+        frames.prepare(&sys.species, &state);
+        let pass = ScalarPass { frames: &frames, sys: &sys, state: &state };
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(3).build().unwrap();
+        for count in [2, 3, 5] {
+            let mut segments = Segments::default();
+            segments.update(&list, n, count);
+            assert!(list.pairs().len() / count > 4 * CHUNK, "too few chunks to steal");
+            for presteal in [0, 1, 3, 1000, 1] {
+                segments.presteal = presteal;
+                let (mut l, mut out) = (list.clone(), ForceOutput::default());
+                let t = pool.install(|| segments.scatter(&pass, n, &mut l, &mut out));
+                let what = format!("{count} segments, {presteal} stolen first");
+                assert!(bits(&out.force) == bits(&ref_out.force), "{what}: forces");
+                assert!(bits(&out.torque) == bits(&ref_out.torque), "{what}: torques");
+                assert!(out.contacts == ref_out.contacts, "{what}: contacts");
+                assert_eq!(
+                    (t.n_contacts, t.deepest_pair, t.max_overlap.to_bits()),
+                    (t_ref.n_contacts, t_ref.deepest_pair, t_ref.max_overlap.to_bits()),
+                    "{what}: totals"
+                );
+                let state = |l: &NeighborList| -> Vec<_> {
+                    l.pairs()
+                        .iter()
+                        .map(|e| (e.i, e.j, e.lambda.to_bits(), e.mu.to_bits()))
+                        .collect()
+                };
+                assert!(state(&l) == state(&ref_list), "{what}: list state");
             }
         }
     }
