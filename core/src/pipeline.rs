@@ -224,18 +224,12 @@ impl Pipeline {
         while base < len {
             let m = (len - base).min(L::LANES);
             let chunk = &pairs[base..base + m];
-            let at = |k: usize| chunk[k.min(m - 1)];
-            let d = Vec3L::<L>::from_fn(|k| {
-                let e = at(k);
-                pos[e.j as usize] - pos[e.i as usize]
-            });
-            let (r, image) = sys.boxx.minimum_image_lanes(&d);
-            // The squared bounding radii, `max(a^2, b^2)` in lanes (`Lane::max` is `f64::max`).
-            let bound = |body: fn(&PairEntry) -> u32| {
-                let frame = |k: usize| &frames[body(&at(k)) as usize];
-                L::from_fn(|k| frame(k).a2).max(L::from_fn(|k| frame(k).b2))
+            // A full vector needs no clamping of its lane index (nor a bounds check).
+            let (r, image, apart) = if m == L::LANES {
+                prefilter::<L>(|k| chunk[k], pos, frames, sys)
+            } else {
+                prefilter::<L>(|k| chunk[k.min(m - 1)], pos, frames, sys)
             };
-            let apart = kernel::bounding_spheres_apart(&r, bound(|e| e.i), bound(|e| e.j));
             // Branch-free compaction: every entry is written to the next free slot, which
             // only a survivor keeps; every `mu` is set to "apart" (the solve overwrites the
             // candidates').
@@ -262,6 +256,29 @@ impl Pipeline {
             st.nanos[0] += (clock() - start).saturating_sub(later);
         }
     }
+}
+
+/// Stage 1 for the vector of entries `at(0..L::LANES)`: the minimum-image separations, the
+/// images of `j` and which pairs' bounding spheres are apart.
+#[inline(always)]
+fn prefilter<L: Lane>(
+    at: impl Fn(usize) -> PairEntry,
+    pos: &[Vec3],
+    frames: &[SpheroidFrame],
+    sys: &System,
+) -> (Vec3L<L>, L, L::Mask) {
+    let d = Vec3L::<L>::from_fn(|k| {
+        let e = at(k);
+        pos[e.j as usize] - pos[e.i as usize]
+    });
+    let (r, image) = sys.boxx.minimum_image_lanes(&d);
+    // The squared bounding radii, `max(a^2, b^2)` in lanes (`Lane::max` is `f64::max`).
+    let bound = |body: fn(&PairEntry) -> u32| {
+        let frame = |k: usize| &frames[body(&at(k)) as usize];
+        L::from_fn(|k| frame(k).a2).max(L::from_fn(|k| frame(k).b2))
+    };
+    let apart = kernel::bounding_spheres_apart(&r, bound(|e| e.i), bound(|e| e.j));
+    (r, image, apart)
 }
 
 impl Columns {
