@@ -64,9 +64,6 @@ const INV: usize = VI;
 const X0: usize = MU;
 const EVALUATIONS: usize = Y;
 const _: () = assert!(INV + Invariants::<Real>::LEN <= Y && BLOCK <= 64);
-/// What the assembly needs of a contact besides its motion.
-const PACKED: [usize; 13] =
-    [R, R + 1, R + 2, UA, UA + 1, UA + 2, A2A, B2A, Y, Y + 1, Y + 2, LAMBDA, MU];
 
 // Contact columns (packed): f_i, tau_i, tau_j, the elastic force f_A, the dissipative force,
 // energy.
@@ -85,6 +82,8 @@ struct Columns {
     clock: Option<fn() -> u64>,
     n: usize,
     idx: [usize; SLOTS],
+    /// After the packing: the candidate slot of each contact.
+    slot: [usize; SLOTS],
     /// The Lees-Edwards image `k` of each candidate's `j` (an integer as a float; converted
     /// for the contacts only).
     image: [Real; SLOTS],
@@ -162,6 +161,7 @@ impl Default for Pipeline {
             clock: None,
             n: 0,
             idx: [0; SLOTS],
+            slot: [0; SLOTS],
             image: [0.0; SLOTS],
             col: [[0.0; SLOTS]; COLUMNS],
             out: [[0.0; SLOTS]; OUTPUTS],
@@ -406,19 +406,17 @@ impl Columns {
                 }
             }
         }
-        // Pack the contacts to the front of the columns, in order and without a branch: every
-        // candidate is copied to the next free slot `nc <= p` (never over a later candidate),
-        // which only a contact keeps.
+        // Pack the contacts, in order and without a branch: every candidate's slot `p` (and
+        // list index, image) is written to the next free place `nc <= p` (never over a later
+        // candidate), which only a contact keeps. The assembly gathers the columns through
+        // the slots.
         let mut nc = 0;
         for p in 0..n {
             let e = &mut pairs[self.idx[p]];
             e.lambda = self.col[LAMBDA][p];
             let rejected = self.col[REJECTED][p] != 0.0;
             e.mu = if rejected { Real::INFINITY } else { self.col[MU][p] };
-            (self.idx[nc], self.image[nc]) = (self.idx[p], self.image[p]);
-            for q in PACKED {
-                self.col[q][nc] = self.col[q][p];
-            }
+            (self.idx[nc], self.image[nc], self.slot[nc]) = (self.idx[p], self.image[p], p);
             // As `pair_force`: `mu >= 1` (a rejected pair's infinity) is no contact; a NaN
             // `mu` is emitted.
             nc += usize::from(e.mu < 1.0 || e.mu.is_nan());
@@ -446,7 +444,9 @@ impl Columns {
             }
             self.lap(1, &mut t);
         }
-        for col in self.col.iter_mut() {
+        let last = self.slot[nc - 1];
+        self.slot[nc..nc + L::LANES].fill(last);
+        for col in self.col[VI..WJ + 3].iter_mut() {
             let last = col[nc - 1];
             col[nc..nc + L::LANES].fill(last);
         }
@@ -456,15 +456,22 @@ impl Columns {
         let k_d = L::splat(model.k_d);
         for base in (0..nc).step_by(L::LANES) {
             let col = &self.col;
-            let ld = |q: usize| L::read(&col[q][base..]);
+            // The candidates' columns through their slots (`< n <= BLOCK`); the motion's.
+            let slots: [usize; MAX_LANES] =
+                core::array::from_fn(|k| self.slot[(base + k).min(SLOTS - 1)].min(BLOCK - 1));
+            let ld = |q: usize| L::from_fn(|k| col[q][slots[k]]);
             let ld3 = |q: usize| Vec3L::new(ld(q), ld(q + 1), ld(q + 2));
             let (r, y, lambda) = (ld3(R), ld3(Y), ld(LAMBDA));
             let a = SpheroidL { axis: ld3(UA), a2: ld(A2A), b2: ld(B2A) };
             let lever_a = a.apply_inverse_belonging(&y).scale(L::splat(1.0) - lambda);
             let c = kernel::assemble_with_mu(&r, lambda, ld(MU), &y, lever_a, k_e);
+            let mv = |q: usize| {
+                let m = |q: usize| L::read(&col[q][base..]);
+                Vec3L::new(m(q), m(q + 1), m(q + 2))
+            };
             let motion;
             let dissipation = if cd {
-                motion = MotionL { v_i: ld3(VI), omega_i: ld3(WI), v_j: ld3(VJ), omega_j: ld3(WJ) };
+                motion = MotionL { v_i: mv(VI), omega_i: mv(WI), v_j: mv(VJ), omega_j: mv(WJ) };
                 Some((&motion, k_d))
             } else {
                 None
@@ -484,17 +491,17 @@ impl Columns {
         // Stage 5: emit in list order.
         let (col, out) = (&self.col, &self.out);
         let get = |c: &[[Real; SLOTS]], q: usize, at: usize| Columns::get3(c, q, at);
-        for (c, &idx) in self.idx[..nc].iter().enumerate() {
+        for (c, (&idx, &p)) in self.idx[..nc].iter().zip(&self.slot[..nc]).enumerate() {
             let e = &pairs[idx];
             let force = PairForce {
                 f_i: get(out, FI, c),
                 tau_i: get(out, TI, c),
                 tau_j: get(out, TJ, c),
-                r: get(col, R, c),
+                r: get(col, R, p),
                 f_el: get(out, FA, c),
                 f_dis: if cd { get(out, FD, c) } else { Vec3::zeros() },
                 energy: out[ENERGY][c],
-                mu: col[MU][c],
+                mu: col[MU][p],
             };
             emit(idx, e.i, e.j, &force);
         }
