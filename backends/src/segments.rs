@@ -296,31 +296,20 @@ impl Segments {
                 t.fill(Vec3::zeros());
                 c.fill(0);
                 acc.fill((Vec3::zeros(), Vec3::zeros(), 0));
-                let (a, a0, r0) = (particles[s], acc_start[s], record_start[s]);
-                let dest = &dest[cuts[s]..cuts[s + 1]];
-                let own = s as u32;
-                // The serial scatter's operations on entry `idx` of the segment, or a record.
-                let mut apply = |idx: usize, ei: u32, ej: u32, p: &Gather| {
-                    let (i, j) = (ei as usize, ej as usize);
-                    // `i` is in this segment; a `j` beyond it is a boundary particle.
-                    let (fi, fj) = (first[i], first[j]);
-                    if fi == NONE {
-                        (f[i - a], t[i - a], c[i - a]) =
-                            (f[i - a] + p.f_i, t[i - a] + p.tau_i, c[i - a] + 1);
-                    } else {
-                        rec[dest[idx][0] as usize - r0] =
-                            Record { f: p.f_i, t: p.tau_i, pass: now };
-                    }
-                    if fj == NONE {
-                        (f[j - a], t[j - a], c[j - a]) =
-                            (f[j - a] - p.f_i, t[j - a] + p.tau_j, c[j - a] + 1);
-                    } else if fj == own {
-                        let q = &mut acc[slot[j] as usize - a0];
-                        *q = (q.0 - p.f_i, q.1 + p.tau_j, q.2 + 1);
-                    } else {
-                        rec[dest[idx][1] as usize - r0] =
-                            Record { f: -p.f_i, t: p.tau_j, pass: now };
-                    }
+                // The serial scatter's operations on the entries of the segment, or records.
+                let np = f.len();
+                let mut out = Scatter {
+                    f,
+                    t: &mut t[..np],
+                    c: &mut c[..np],
+                    acc,
+                    rec,
+                    first,
+                    slot,
+                    dest: &dest[cuts[s]..cuts[s + 1]],
+                    at: (particles[s], acc_start[s], record_start[s]),
+                    own: s as u32,
+                    now,
                 };
                 let mut tot = ForceTotals::default();
                 // Own chunks from the front, in list order, as long as no thief took them.
@@ -331,7 +320,7 @@ impl Segments {
                     let mut w = work.lock().expect("chunk");
                     pass.run(w.entries, |idx, i, j, p| {
                         tot.add(p, i, j, Totals::Guard);
-                        apply(at + idx, i, j, &Gather::from(p));
+                        out.apply(at + idx, i, j, (&p.f_i, &p.tau_i, &p.tau_j));
                     });
                     k += 1;
                 }
@@ -350,7 +339,7 @@ impl Segments {
                     };
                     for &(idx, ref p) in w.found.iter() {
                         let e = &w.entries[idx as usize];
-                        apply(at + idx as usize, e.i, e.j, p);
+                        out.apply(at + idx as usize, e.i, e.j, (&p.f_i, &p.tau_i, &p.tau_j));
                     }
                     tot.merge(&w.totals);
                 }
@@ -391,6 +380,61 @@ impl Segments {
         let mut total = ForceTotals::default();
         totals.iter().for_each(|x| total.merge(x));
         total
+    }
+}
+
+/// Where a segment's task scatters: its particles' outputs (`f`, `t`, `c` of one length), the
+/// accumulators and record slots of its boundary particles, and the cut's tables.
+struct Scatter<'a> {
+    f: &'a mut [Vec3],
+    t: &'a mut [Vec3],
+    c: &'a mut [u32],
+    acc: &'a mut [Sum],
+    rec: &'a mut [Record],
+    first: &'a [u32],
+    slot: &'a [u32],
+    /// The record slots of the segment's entries.
+    dest: &'a [[u32; 2]],
+    /// The first particle, accumulator and record slot of the segment.
+    at: (usize, usize, usize),
+    own: u32,
+    now: u64,
+}
+
+impl Scatter<'_> {
+    /// The serial scatter's operations for entry `idx` of the segment, pair `(ei, ej)`, with
+    /// force on `ei` and the two torques `(f_i, tau_i, tau_j)`, or their records.
+    #[inline(always)]
+    fn apply(&mut self, idx: usize, ei: u32, ej: u32, (f_i, tau_i, tau_j): (&Vec3, &Vec3, &Vec3)) {
+        let (a, a0, r0) = self.at;
+        // Locals, and one length for the three outputs: one bounds check for the three, and
+        // no reload of the slices after each store.
+        let n = self.f.len();
+        let (f, t, c) = (&mut *self.f, &mut self.t[..n], &mut self.c[..n]);
+        let (i, j) = (ei as usize, ej as usize);
+        // `i` is in this segment; a `j` beyond it is a boundary particle.
+        let (fi, fj) = (self.first[i], self.first[j]);
+        if fi == NONE {
+            let k = i - a;
+            f[k] += f_i;
+            t[k] += tau_i;
+            c[k] += 1;
+        } else {
+            let r = self.dest[idx][0] as usize - r0;
+            self.rec[r] = Record { f: *f_i, t: *tau_i, pass: self.now };
+        }
+        if fj == NONE {
+            let k = j - a;
+            f[k] -= f_i;
+            t[k] += tau_j;
+            c[k] += 1;
+        } else if fj == self.own {
+            let q = &mut self.acc[self.slot[j] as usize - a0];
+            *q = (q.0 - f_i, q.1 + tau_j, q.2 + 1);
+        } else {
+            let r = self.dest[idx][1] as usize - r0;
+            self.rec[r] = Record { f: -f_i, t: *tau_j, pass: self.now };
+        }
     }
 }
 
