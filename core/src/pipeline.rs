@@ -230,14 +230,19 @@ impl Pipeline {
             } else {
                 prefilter::<L>(|k| chunk[k.min(m - 1)], pos, frames, sys)
             };
+            // The lanes stored once (an `extract` per lane stored the whole vector each time).
+            let mut lane = [[0.0; MAX_LANES]; 4];
+            for (v, out) in [image, r.x, r.y, r.z].into_iter().zip(&mut lane) {
+                v.write(out);
+            }
             // Branch-free compaction: every entry is written to the next free slot, which
             // only a survivor keeps; every `mu` is set to "apart" (the solve overwrites the
             // candidates').
             for k in 0..m {
                 pairs[base + k].mu = Real::INFINITY;
-                (c.idx[n], c.image[n]) = (base + k, image.extract(k));
+                (c.idx[n], c.image[n]) = (base + k, lane[0][k]);
                 (c.col[R][n], c.col[R + 1][n], c.col[R + 2][n]) =
-                    (r.x.extract(k), r.y.extract(k), r.z.extract(k));
+                    (lane[1][k], lane[2][k], lane[3][k]);
                 n += usize::from(!apart.test(k));
                 if n == BLOCK {
                     (c.n, n) = (n, 0);
