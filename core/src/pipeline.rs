@@ -396,14 +396,16 @@ impl Columns {
                 st.solve_vectors += 1;
             }
             match solved {
+                // A rejected lane's `mu` is "apart" (infinity), as `pair_force` stores it.
                 Err(rejected) => {
                     rejected.lambda.write(&mut col[LAMBDA][base..]);
+                    L::splat(Real::INFINITY).write(&mut col[MU][base..]);
                     one.write(&mut col[REJECTED][base..]);
                 }
                 Ok(s) => {
                     let mu = kernel::rescaling_factor(&r, s.lambda, &s.y);
                     s.lambda.write(&mut col[LAMBDA][base..]);
-                    mu.write(&mut col[MU][base..]);
+                    L::select(s.rejected, L::splat(Real::INFINITY), mu).write(&mut col[MU][base..]);
                     L::select(s.rejected, one, L::splat(0.0)).write(&mut col[REJECTED][base..]);
                     s.y.x.write(&mut col[Y][base..]);
                     s.y.y.write(&mut col[Y + 1][base..]);
@@ -418,9 +420,7 @@ impl Columns {
         let mut nc = 0;
         for p in 0..n {
             let e = &mut pairs[self.idx[p]];
-            e.lambda = self.col[LAMBDA][p];
-            let rejected = self.col[REJECTED][p] != 0.0;
-            e.mu = if rejected { Real::INFINITY } else { self.col[MU][p] };
+            (e.lambda, e.mu) = (self.col[LAMBDA][p], self.col[MU][p]);
             (self.idx[nc], self.image[nc], self.slot[nc]) = (self.idx[p], self.image[p], p);
             // As `pair_force`: `mu >= 1` (a rejected pair's infinity) is no contact; a NaN
             // `mu` is emitted.
