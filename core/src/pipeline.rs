@@ -40,7 +40,8 @@ const SLOTS: usize = BLOCK + MAX_LANES;
 
 // Candidate columns: separation, body A (axis, a^2, b^2), body B, warm start, the motion for
 // contact dissipation (v_i, omega_i, image v_j, omega_j; gathered for the packed contacts only),
-// then the solve: G^-1 r, lambda, mu, rejected (1 or 0).
+// then the solve: G^-1 r, lambda, mu (infinity when rejected), and whether the first
+// evaluation rejected (1 or 0; read by the third pass).
 const R: usize = 0;
 const UA: usize = 3;
 const A2A: usize = 6;
@@ -400,13 +401,11 @@ impl Columns {
                 Err(rejected) => {
                     rejected.lambda.write(&mut col[LAMBDA][base..]);
                     L::splat(Real::INFINITY).write(&mut col[MU][base..]);
-                    one.write(&mut col[REJECTED][base..]);
                 }
                 Ok(s) => {
                     let mu = kernel::rescaling_factor(&r, s.lambda, &s.y);
                     s.lambda.write(&mut col[LAMBDA][base..]);
                     L::select(s.rejected, L::splat(Real::INFINITY), mu).write(&mut col[MU][base..]);
-                    L::select(s.rejected, one, L::splat(0.0)).write(&mut col[REJECTED][base..]);
                     s.y.x.write(&mut col[Y][base..]);
                     s.y.y.write(&mut col[Y + 1][base..]);
                     s.y.z.write(&mut col[Y + 2][base..]);
