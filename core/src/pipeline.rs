@@ -238,17 +238,22 @@ impl Pipeline {
             }
             // Branch-free compaction: every entry is written to the next free slot, which
             // only a survivor keeps; every `mu` is set to "apart" (the solve overwrites the
-            // candidates').
-            for k in 0..m {
+            // candidates'). A full vector's loop has no call in it, so it unrolls.
+            let mut compact = |k: usize| {
                 pairs[base + k].mu = Real::INFINITY;
                 (c.idx[n], c.image[n]) = (base + k, lane[0][k]);
                 (c.col[R][n], c.col[R + 1][n], c.col[R + 2][n]) =
                     (lane[1][k], lane[2][k], lane[3][k]);
                 n += usize::from(!apart.test(k));
-                if n == BLOCK {
-                    (c.n, n) = (n, 0);
-                    c.solve::<L>(frames, sys, state, pairs, &mut emit);
-                }
+            };
+            if m == L::LANES {
+                (0..L::LANES).for_each(&mut compact);
+            } else {
+                (0..m).for_each(&mut compact);
+            }
+            if n >= BLOCK {
+                c.solve_full::<L>(n, frames, sys, state, pairs, &mut emit);
+                n -= BLOCK;
             }
             base += L::LANES;
         }
@@ -288,6 +293,37 @@ fn prefilter<L: Lane>(
 }
 
 impl Columns {
+    /// Stages 2 to 5 for the first [`BLOCK`] of `n` candidates (`BLOCK <= n < SLOTS`), then
+    /// the rest (fewer than a vector) moved to the front: the blocks of candidates are those
+    /// of a solve called at the [`BLOCK`]th, so are the bits.
+    fn solve_full<L: Lane>(
+        &mut self,
+        n: usize,
+        frames: &[SpheroidFrame],
+        sys: &System,
+        state: &State,
+        pairs: &mut [PairEntry],
+        emit: &mut impl FnMut(usize, u32, u32, &PairForce),
+    ) {
+        // The rest, kept through the solve (which pads the block's columns past its end).
+        let rest = n - BLOCK;
+        let mut kept = [(0, 0.0, [0.0; 3]); MAX_LANES];
+        for (q, k) in kept[..rest].iter_mut().enumerate() {
+            let p = BLOCK + q;
+            *k = (
+                self.idx[p],
+                self.image[p],
+                [self.col[R][p], self.col[R + 1][p], self.col[R + 2][p]],
+            );
+        }
+        self.n = BLOCK;
+        self.solve::<L>(frames, sys, state, pairs, emit);
+        for (p, &(idx, image, r)) in kept[..rest].iter().enumerate() {
+            (self.idx[p], self.image[p]) = (idx, image);
+            (self.col[R][p], self.col[R + 1][p], self.col[R + 2][p]) = (r[0], r[1], r[2]);
+        }
+    }
+
     /// Stages 2 to 5 for the `n` candidates of the block.
     #[inline(never)]
     fn solve<L: Lane>(
