@@ -294,8 +294,8 @@ fn prefilter<L: Lane>(
 
 impl Columns {
     /// Stages 2 to 5 for the first [`BLOCK`] of `n` candidates (`BLOCK <= n < SLOTS`), then
-    /// the rest (fewer than a vector) moved to the front: the blocks of candidates are those
-    /// of a solve called at the [`BLOCK`]th, so are the bits.
+    /// the rest (fewer than a vector) moved to the front: the blocks are those of a solve
+    /// called at the [`BLOCK`]th candidate, so the bits are too.
     fn solve_full<L: Lane>(
         &mut self,
         n: usize,
