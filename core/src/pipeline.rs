@@ -269,6 +269,19 @@ impl Pipeline {
     }
 }
 
+/// Column `q` of `col` at the candidates' `slots`, in lanes.
+#[inline(always)]
+fn at_slots<L: Lane>(col: &[[Real; SLOTS]], q: usize, slots: &[usize; MAX_LANES]) -> L {
+    let c = &col[q];
+    L::from_fn(|k| c[slots[k]])
+}
+
+/// Columns `q..q + 3` of `col` at the candidates' `slots`, in lanes.
+#[inline(always)]
+fn at_slots3<L: Lane>(col: &[[Real; SLOTS]], q: usize, slots: &[usize; MAX_LANES]) -> Vec3L<L> {
+    Vec3L::new(at_slots(col, q, slots), at_slots(col, q + 1, slots), at_slots(col, q + 2, slots))
+}
+
 /// Stage 1 for the vector of entries `at(0..L::LANES)`: the minimum-image separations, the
 /// images of `j` and which pairs' bounding spheres are apart.
 #[inline(always)]
@@ -499,8 +512,9 @@ impl Columns {
             // The candidates' columns through their slots (`< n <= BLOCK`); the motion's.
             let slots: [usize; MAX_LANES] =
                 core::array::from_fn(|k| self.slot[(base + k).min(SLOTS - 1)].min(BLOCK - 1));
-            let ld = |q: usize| L::from_fn(|k| col[q][slots[k]]);
-            let ld3 = |q: usize| Vec3L::new(ld(q), ld(q + 1), ld(q + 2));
+            // (Functions, not closures: LLVM left a closure's gather out of line.)
+            let ld = |q: usize| at_slots::<L>(col, q, &slots);
+            let ld3 = |q: usize| at_slots3::<L>(col, q, &slots);
             let (r, y, lambda) = (ld3(R), ld3(Y), ld(LAMBDA));
             let a = SpheroidL { axis: ld3(UA), a2: ld(A2A), b2: ld(B2A) };
             let lever_a = a.apply_inverse_belonging(&y).scale(L::splat(1.0) - lambda);
