@@ -512,7 +512,8 @@ impl Columns {
             // The candidates' columns through their slots (`< n <= BLOCK`); the motion's.
             let slots: [usize; MAX_LANES] =
                 core::array::from_fn(|k| self.slot[(base + k).min(SLOTS - 1)].min(BLOCK - 1));
-            // (Functions, not closures: LLVM left a closure's gather out of line.)
+            // (The gathers themselves are `#[inline(always)]` functions: LLVM left a gathering
+            // closure out of line.)
             let ld = |q: usize| at_slots::<L>(col, q, &slots);
             let ld3 = |q: usize| at_slots3::<L>(col, q, &slots);
             let (r, y, lambda) = (ld3(R), ld3(Y), ld(LAMBDA));
