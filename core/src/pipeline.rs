@@ -67,14 +67,15 @@ const EVALUATIONS: usize = Y;
 const _: () = assert!(INV + Invariants::<Real>::LEN <= Y && BLOCK <= 64);
 
 // Contact columns (packed): f_i, tau_i, tau_j, the elastic force f_A, the dissipative force,
-// energy.
+// energy, the separation (copied for the emission: read through the slots, LLVM gathered it).
 const FI: usize = 0;
 const TI: usize = 3;
 const TJ: usize = 6;
 const FA: usize = 9;
 const FD: usize = 12;
 const ENERGY: usize = 15;
-const OUTPUTS: usize = 16;
+const RC: usize = 16;
+const OUTPUTS: usize = 19;
 
 #[derive(Clone, Debug)]
 struct Columns {
@@ -133,7 +134,7 @@ impl PipelineStats {
     }
 }
 
-/// The scratch of the pair pipeline (about 28 KB), reused from call to call, and its counters.
+/// The scratch of the pair pipeline (about 31 KB), reused from call to call, and its counters.
 #[derive(Clone, Debug)]
 pub struct Pipeline(Box<Columns>);
 
@@ -510,8 +511,10 @@ impl Columns {
         for base in (0..nc).step_by(L::LANES) {
             let col = &self.col;
             // The candidates' columns through their slots (`< n <= BLOCK`); the motion's.
-            let slots: [usize; MAX_LANES] =
-                core::array::from_fn(|k| self.slot[(base + k).min(SLOTS - 1)].min(BLOCK - 1));
+            // (`base + MAX_LANES <= SLOTS`: one contiguous load, where clamping the index
+            // made LLVM gather.)
+            let slot = &self.slot[base..base + MAX_LANES];
+            let slots: [usize; MAX_LANES] = core::array::from_fn(|k| slot[k].min(BLOCK - 1));
             // (The gathers themselves are `#[inline(always)]` functions: LLVM left a gathering
             // closure out of line.)
             let ld = |q: usize| at_slots::<L>(col, q, &slots);
@@ -534,8 +537,15 @@ impl Columns {
             let t = kernel::pair_terms(&c, dissipation);
             let f_dis = t.f_dis.unwrap_or_else(Vec3L::zeros);
             let out = &mut self.out;
-            for (q, v) in [(FI, &t.f_i), (TI, &t.tau_i), (TJ, &t.tau_j), (FA, &c.f_a), (FD, &f_dis)]
-            {
+            let outputs = [
+                (FI, &t.f_i),
+                (TI, &t.tau_i),
+                (TJ, &t.tau_j),
+                (FA, &c.f_a),
+                (FD, &f_dis),
+                (RC, &r),
+            ];
+            for (q, v) in outputs {
                 v.x.write(&mut out[q][base..]);
                 v.y.write(&mut out[q + 1][base..]);
                 v.z.write(&mut out[q + 2][base..]);
@@ -552,7 +562,7 @@ impl Columns {
                 f_i: get(out, FI, c),
                 tau_i: get(out, TI, c),
                 tau_j: get(out, TJ, c),
-                r: get(col, R, p),
+                r: get(out, RC, c),
                 f_el: get(out, FA, c),
                 f_dis: if cd { get(out, FD, c) } else { Vec3::zeros() },
                 energy: out[ENERGY][c],
