@@ -26,7 +26,7 @@ use std::sync::Arc;
 pub const PARALLEL_MIN_PAIRS: usize = 4096;
 
 /// Below this many particles the integrator's loops and the list builds run on the calling
-/// thread (chosen by timing N = 1024 on 2 threads; see the README's benchmark section).
+/// thread (chosen by timing N = 1024 on 2 threads).
 pub const PARALLEL_MIN_PARTICLES: usize = 512;
 
 /// What the per-particle gather needs of an overlapping pair (the totals are summed in the

@@ -35,7 +35,7 @@ use std::thread::LocalKey;
 use crate::simd_backend::SimdLane;
 
 /// Segments per pool thread: more balance the load better but make more boundary particles
-/// (the README's benchmarks compare one, two and eight).
+/// (benches/README.md records one, two, four and eight).
 pub(crate) const SEGMENTS_PER_THREAD: usize = 1;
 
 /// Not a boundary particle (in [`Segments::first`]); no slot (in [`Segments::dest`]).
