@@ -13,7 +13,7 @@ use rayon::prelude::*;
 use spherojam_core::LeesEdwards;
 use spherojam_core::SpeciesTable;
 use spherojam_core::State;
-use spherojam_core::backend::{Entry, Executor, Task};
+use spherojam_core::backend::{Entry, Executor};
 use spherojam_core::math::Vec3;
 use spherojam_core::{
     ForceBackend, ForceOutput, ForceTotals, SerialBackend, System, Totals,
@@ -132,12 +132,9 @@ impl Executor for RayonExecutor {
         if self.parallel(n) { 4 * self.threads() } else { 1 }
     }
 
-    fn run_tasks(&self, tasks: &mut [Task<'_>]) {
-        if tasks.len() < 2 {
-            tasks.iter_mut().for_each(|t| t());
-        } else {
-            self.pool().install(|| tasks.par_iter_mut().for_each(|t| t()));
-        }
+    fn join(&self, a: &mut (dyn FnMut() + Send), b: &mut (dyn FnMut() + Send)) {
+        // (`install` runs inline on a thread of this pool, where a step runs.)
+        self.pool().install(|| rayon::join(a, b));
     }
 
     fn entry(&self, n: usize) -> Option<Arc<dyn Entry>> {

@@ -3,7 +3,7 @@
 //! prepares, the executors that schedule a step, and the neighbour-list pieces a parallel
 //! build needs. Users of the engine need none of it.
 
-pub use crate::executor::{Entry, Executor, Sequential, Task};
+pub use crate::executor::{Entry, Executor, Sequential, Split, for_chunks};
 pub use crate::force::{
     BlockedTotals, EllipsoidFrames, Frames, PairForce, SpheroidFrames, TOTALS_BLOCK,
     add_reservoir_drag, pair_contact, pair_force, reservoir_drag, serial_pairs,

@@ -60,6 +60,8 @@ pub struct NeighborList {
     cell_start: Vec<u32>,
     cell_items: Vec<u32>,
     cell_of: Vec<u32>,
+    cell_fill: Vec<u32>,
+    bounds: Vec<Real>,
     scratch: Vec<u32>,
     old: Vec<PairEntry>,
 }
@@ -92,6 +94,8 @@ impl NeighborList {
             cell_start: Vec::new(),
             cell_items: Vec::new(),
             cell_of: Vec::new(),
+            cell_fill: Vec::new(),
+            bounds: Vec::new(),
             scratch: Vec::new(),
             old: Vec::new(),
         }
@@ -238,7 +242,9 @@ impl NeighborList {
         let l = boxx.lengths();
         let rc_max = self.max_cutoff(table);
         self.cutoff = rc_max;
-        let bounds: Vec<Real> = table.species.iter().map(|s| s.shape.bounding_radius()).collect();
+        let mut bounds = core::mem::take(&mut self.bounds);
+        bounds.clear();
+        bounds.extend(table.species.iter().map(|s| s.shape.bounding_radius()));
         // Cells at least rc_max wide; fewer than 3 along an axis means one cell along it.
         let mut dims: [usize; 3] = core::array::from_fn(|k| {
             let m = floor(l[k] / rc_max) as usize;
@@ -274,7 +280,9 @@ impl NeighborList {
         }
         grid.cell_items.clear();
         grid.cell_items.resize(n, 0);
-        let mut fill = grid.cell_start.clone();
+        let fill = &mut self.cell_fill;
+        fill.clear();
+        fill.extend_from_slice(&grid.cell_start);
         for (i, &c) in self.cell_of.iter().enumerate() {
             grid.cell_items[fill[c as usize] as usize] = i as u32;
             fill[c as usize] += 1;
@@ -306,6 +314,7 @@ impl NeighborList {
     pub fn recycle(&mut self, grid: CellGrid) {
         self.cell_start = grid.cell_start;
         self.cell_items = grid.cell_items;
+        self.bounds = grid.bounds;
     }
 }
 

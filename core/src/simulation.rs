@@ -4,7 +4,7 @@
 
 use crate::Quat;
 use crate::contact::lane::{Lane, Vec3L};
-use crate::executor::Task;
+use crate::executor::for_chunks;
 use crate::force::{ForceBackend, ForceOutput, ForceTotals, System, Totals, add_reservoir_drag};
 use crate::integrate::{
     Dynamics, IntegratorLane, QuatL, Rigid, RigidL, advance_quat, overdamped_velocities,
@@ -15,7 +15,7 @@ use crate::limits::{self, OutOfRange, Range};
 use crate::math::{Real, Vec3};
 use crate::neighbor::{ListState, NeighborList, merge_largest};
 use crate::observe::{Sample, measure};
-use crate::state::State;
+use crate::state::{State, StateParts};
 use alloc::boxed::Box;
 use alloc::vec::Vec;
 
@@ -116,17 +116,9 @@ fn upkeep(
         let top = top.unwrap_or_else(|| {
             let exec = backend.executor();
             let chunk = n.div_ceil(exec.split(n).max(1)).max(1);
-            let mut tops = alloc::vec![(0.0, 0.0); n.div_ceil(chunk)];
             let list = &*list;
-            let mut tasks: Vec<Task<'_>> = Vec::new();
-            for (c, (top, pos)) in tops.iter_mut().zip(state.pos.chunks(chunk)).enumerate() {
-                tasks.push(Box::new(move || {
-                    *top = list.largest_displacements(pos, c * chunk, &sys.boxx)
-                }));
-            }
-            exec.run_tasks(&mut tasks);
-            drop(tasks);
-            tops.into_iter().fold((0.0, 0.0), merge_largest)
+            let scan = |first, pos: &[Vec3]| list.largest_displacements(pos, first, &sys.boxx);
+            for_chunks(exec, &state.pos[..], (0, n, chunk), &scan, &merge_largest)
         });
         list.exceeds_skin(top, &sys.boxx)
     };
@@ -156,6 +148,18 @@ fn evaluate(
 /// The rotational half kicks of the chunk of particles `first..` in lanes of `L` (see
 /// [`RigidL`]), from chunk index `from`; each returns the index where a call with narrower
 /// lanes goes on (the particles left over).
+/// What a chunk of the velocity-Verlet loop changes: the state's arrays, then the body-frame
+/// angular momenta and the predicted state's arrays.
+type Parts<'a> = (StateParts<'a>, (&'a mut [Vec3], StateParts<'a>));
+
+/// What a chunk of the velocity-Verlet loop finds: its first particle that is not finite, and
+/// its two largest squared displacements ([`NeighborList::largest_displacements`]).
+type Outcome = (Option<usize>, (Real, Real));
+
+/// What a chunk of Heun's predictor changes: velocities and angular velocities, the wraps
+/// of the predicted positions and the predicted state's arrays.
+type Predictor<'a> = ((&'a mut [Vec3], &'a mut [Vec3]), (&'a mut [i32], StateParts<'a>));
+
 struct Kick<'a> {
     rigid: &'a [Rigid],
     species: &'a [u16],
@@ -644,8 +648,6 @@ impl Simulation {
         let n = self.state.len();
         let (dt, h) = (self.dt, 0.5 * self.dt);
         let chunk = n.div_ceil(self.backend.executor().split(n).max(1)).max(1);
-        let mut bad: Vec<Option<usize>> = alloc::vec![None; n.div_ceil(chunk)];
-        let mut tops = alloc::vec![(0.0, 0.0); n.div_ceil(chunk)];
         let (second, first_half) = (halves != Halves::First, halves != Halves::Second);
         // The loop writes every position, orientation and velocity of the predicted state;
         // only its species (and lengths) must be those of the state.
@@ -658,70 +660,60 @@ impl Simulation {
         let measure = self.list.particles() == n;
         let (sys, f, rigid, list) = (&self.sys, &self.forces, &self.rigid, &self.list);
         let (s, p) = (&mut self.state, &mut self.pred);
-        let species = &s.species;
-        let mut tasks: Vec<Task<'_>> = Vec::new();
-        let mut start = 0;
-        for ((((((pos, vel), quat), omega), spin), (ppos, pquat, pvel, pomega)), (top, bad)) in s
-            .pos
-            .chunks_mut(chunk)
-            .zip(s.vel.chunks_mut(chunk))
-            .zip(s.quat.chunks_mut(chunk))
-            .zip(s.omega.chunks_mut(chunk))
-            .zip(self.spin.chunks_mut(chunk))
-            .zip(p.chunks_mut(chunk).map(|((a, b), (c, d))| (a, b, c, d)))
-            .zip(tops.iter_mut().zip(bad.iter_mut()))
-        {
-            let first = start;
-            start += pos.len();
-            tasks.push(Box::new(move || {
-                let kick = Kick { rigid, species, torque: &f.torque, first, h };
-                if second {
-                    // Second half kick with the new forces (and with both halves, the next
-                    // step's rotation, which reads only the orientation and torque).
-                    for k in 0..vel.len() {
-                        vel[k] += f.force[first + k] * rigid[species[first + k] as usize].h_over_m;
-                    }
-                    if first_half {
-                        let (q, p) = (&mut *pquat, &mut *pomega);
-                        let k = kick.rotate::<IntegratorLane>(0, dt, true, omega, quat, spin, q, p);
-                        kick.rotate::<Real>(k, dt, true, omega, quat, spin, q, p);
-                    } else {
-                        let k = kick.spin::<IntegratorLane>(0, quat, spin, omega);
-                        kick.spin::<Real>(k, quat, spin, omega);
-                    }
-                    // One pass without a branch per particle; the first bad one only if any.
-                    let ok = |k: usize| finite(&pos[k], &vel[k], &omega[k]);
-                    if !(0..vel.len()).fold(true, |all, k| all & ok(k)) {
-                        *bad = (0..vel.len()).find(|&k| !ok(k)).map(|k| first + k);
-                    }
+        let species = &s.species[..];
+        let state = ((&mut s.pos[..], &mut s.quat[..]), (&mut s.vel[..], &mut s.omega[..]));
+        let data = (state, (&mut self.spin[..], p.parts_mut()));
+        // Per chunk: the first particle that is not finite, and the two largest displacements.
+        let body = |first: usize, (((pos, quat), (vel, omega)), (spin, pred)): Parts<'_>| {
+            let (((ppos, pquat), (pvel, pomega)), mut bad, mut top) = (pred, None, (0.0, 0.0));
+            let kick = Kick { rigid, species, torque: &f.torque, first, h };
+            if second {
+                // Second half kick with the new forces (and with both halves, the next
+                // step's rotation, which reads only the orientation and torque).
+                for k in 0..vel.len() {
+                    vel[k] += f.force[first + k] * rigid[species[first + k] as usize].h_over_m;
                 }
                 if first_half {
-                    // Half kick, drift, free rotation; the state the forces are evaluated at
-                    // has the velocities predicted with the old forces. Translation one
-                    // particle at a time (the boundary's wrap branches).
-                    for k in 0..pos.len() {
-                        let dv = f.force[first + k] * rigid[species[first + k] as usize].h_over_m;
-                        let mut v = vel[k] + dv;
-                        pos[k] += v * dt;
-                        let _ = sys.boxx.wrap(&mut pos[k], &mut v);
-                        (vel[k], ppos[k], pvel[k]) = (v, pos[k], v + dv);
-                    }
-                    if measure {
-                        *top = list.largest_displacements(ppos, first, &sys.boxx);
-                    }
-                    // Rotation in lanes of particles, the rest one at a time.
-                    if !second {
-                        let (q, p) = (&mut *pquat, &mut *pomega);
-                        let k =
-                            kick.rotate::<IntegratorLane>(0, dt, false, omega, quat, spin, q, p);
-                        kick.rotate::<Real>(k, dt, false, omega, quat, spin, q, p);
-                    }
+                    let (q, p) = (&mut *pquat, &mut *pomega);
+                    let k = kick.rotate::<IntegratorLane>(0, dt, true, omega, quat, spin, q, p);
+                    kick.rotate::<Real>(k, dt, true, omega, quat, spin, q, p);
+                } else {
+                    let k = kick.spin::<IntegratorLane>(0, quat, spin, omega);
+                    kick.spin::<Real>(k, quat, spin, omega);
                 }
-            }));
-        }
-        self.backend.executor().run_tasks(&mut tasks);
-        drop(tasks);
-        (bad.into_iter().flatten().next(), tops.into_iter().fold((0.0, 0.0), merge_largest))
+                // One pass without a branch per particle; the first bad one only if any.
+                let ok = |k: usize| finite(&pos[k], &vel[k], &omega[k]);
+                if !(0..vel.len()).fold(true, |all, k| all & ok(k)) {
+                    bad = (0..vel.len()).find(|&k| !ok(k)).map(|k| first + k);
+                }
+            }
+            if first_half {
+                // Half kick, drift, free rotation; the state the forces are evaluated at
+                // has the velocities predicted with the old forces. Translation one
+                // particle at a time (the boundary's wrap branches).
+                for k in 0..pos.len() {
+                    let dv = f.force[first + k] * rigid[species[first + k] as usize].h_over_m;
+                    let mut v = vel[k] + dv;
+                    pos[k] += v * dt;
+                    let _ = sys.boxx.wrap(&mut pos[k], &mut v);
+                    (vel[k], ppos[k], pvel[k]) = (v, pos[k], v + dv);
+                }
+                if measure {
+                    top = list.largest_displacements(ppos, first, &sys.boxx);
+                }
+                // Rotation in lanes of particles, the rest one at a time.
+                if !second {
+                    let (q, p) = (&mut *pquat, &mut *pomega);
+                    let k = kick.rotate::<IntegratorLane>(0, dt, false, omega, quat, spin, q, p);
+                    kick.rotate::<Real>(k, dt, false, omega, quat, spin, q, p);
+                }
+            }
+            (bad, top)
+        };
+        let merge = |(bad_a, top_a): Outcome, (bad_b, top_b): Outcome| {
+            (bad_a.or(bad_b), merge_largest(top_a, top_b))
+        };
+        for_chunks(self.backend.executor(), data, (0, n, chunk), &body, &merge)
     }
 
     /// Heun's method for overdamped dynamics (two force evaluations). The per-particle loops
@@ -732,48 +724,38 @@ impl Simulation {
         let dt = self.dt;
         let lift = self.sys.boxx.shear_rate * self.sys.boxx.lengths().y;
         let chunk = n.div_ceil(self.backend.executor().split(n).max(1)).max(1);
-        let mut bad: Vec<Option<usize>> = alloc::vec![None; n.div_ceil(chunk)];
         if self.pred.len() != n || self.pred.species != self.state.species {
             self.pred.clone_from(&self.state);
         }
         self.wraps.resize(n, 0);
-        // The list's displacement check of the predicted positions, as in `verlet_step`.
-        let mut tops = alloc::vec![(0.0, 0.0); n.div_ceil(chunk)];
         let measure = self.list.particles() == n;
-        {
+        let top = {
             // The stored velocities are those of force balance at the current state (from its
-            // forces); then the predictor at t + dt.
+            // forces); then the predictor at t + dt, and the list's displacement check of the
+            // predicted positions, as in `verlet_step`.
             let (sys, f, list) = (&self.sys, &self.forces, &self.list);
             let (s, p) = (&mut self.state, &mut self.pred);
             let (species, pos, quat) = (&s.species, &s.pos, &s.quat);
-            let mut tasks: Vec<Task<'_>> = Vec::new();
-            for (c, ((((vel, omega), wraps), ((ppos, pquat), (pvel, pomega))), top)) in s
-                .vel
-                .chunks_mut(chunk)
-                .zip(s.omega.chunks_mut(chunk))
-                .zip(self.wraps.chunks_mut(chunk))
-                .zip(p.chunks_mut(chunk))
-                .zip(tops.iter_mut())
-                .enumerate()
-            {
-                tasks.push(Box::new(move || {
-                    for k in 0..vel.len() {
-                        let i = c * chunk + k;
-                        let (v, w) = balance_velocities(sys, species[i], quat[i], pos[i].y, f, i);
-                        (vel[k], omega[k]) = (v, w);
-                        ppos[k] = pos[i] + v * dt;
-                        pquat[k] = advance_quat(quat[i], &w, dt);
-                        (pvel[k], pomega[k]) = (v, w);
-                        wraps[k] = sys.boxx.wrap(&mut ppos[k], &mut pvel[k]);
-                    }
-                    if measure {
-                        *top = list.largest_displacements(ppos, c * chunk, &sys.boxx);
-                    }
-                }));
-            }
-            self.backend.executor().run_tasks(&mut tasks);
-        }
-        let top = tops.into_iter().fold((0.0, 0.0), merge_largest);
+            let data = ((&mut s.vel[..], &mut s.omega[..]), (&mut self.wraps[..], p.parts_mut()));
+            let body = |first: usize, ((vel, omega), (wraps, pred)): Predictor<'_>| {
+                let ((ppos, pquat), (pvel, pomega)) = pred;
+                for k in 0..vel.len() {
+                    let i = first + k;
+                    let (v, w) = balance_velocities(sys, species[i], quat[i], pos[i].y, f, i);
+                    (vel[k], omega[k]) = (v, w);
+                    ppos[k] = pos[i] + v * dt;
+                    pquat[k] = advance_quat(quat[i], &w, dt);
+                    (pvel[k], pomega[k]) = (v, w);
+                    wraps[k] = sys.boxx.wrap(&mut ppos[k], &mut pvel[k]);
+                }
+                if measure {
+                    list.largest_displacements(ppos, first, &sys.boxx)
+                } else {
+                    (0.0, 0.0)
+                }
+            };
+            for_chunks(self.backend.executor(), data, (0, n, chunk), &body, &merge_largest)
+        };
         upkeep(&mut *self.backend, &self.sys, &self.pred, &mut self.list, Some(top));
         // The predictor's totals are not used.
         evaluate(
@@ -785,35 +767,29 @@ impl Simulation {
             self.dynamics,
             Totals::Guard,
         );
-        {
-            // Corrector.
-            let (sys, p, pf, wraps) = (&self.sys, &self.pred, &self.pred_forces, &self.wraps);
-            let s = &mut self.state;
-            let mut tasks: Vec<Task<'_>> = Vec::new();
-            for (c, (((pos, quat), (vel, omega)), bad)) in
-                s.chunks_mut(chunk).zip(bad.iter_mut()).enumerate()
-            {
-                tasks.push(Box::new(move || {
-                    for k in 0..vel.len() {
-                        let i = c * chunk + k;
-                        let unwrap = Vec3::new(wraps[i] as Real * lift, 0.0, 0.0);
-                        let (v1, w1) =
-                            balance_velocities(sys, p.species[i], p.quat[i], p.pos[i].y, pf, i);
-                        let v1 = v1 + unwrap;
-                        pos[k] += (vel[k] + v1) * (0.5 * dt);
-                        quat[k] = trapezoid_quat(quat[k], &omega[k], p.quat[i], &w1, dt);
-                        (vel[k], omega[k]) = (v1, w1);
-                        let _ = sys.boxx.wrap(&mut pos[k], &mut vel[k]);
-                        if bad.is_none() && !finite(&pos[k], &vel[k], &omega[k]) {
-                            *bad = Some(i);
-                        }
-                    }
-                }));
+        // Corrector; the first particle that is not finite.
+        let (sys, p, pf, wraps) = (&self.sys, &self.pred, &self.pred_forces, &self.wraps);
+        let body = |first: usize, ((pos, quat), (vel, omega)): StateParts<'_>| {
+            let mut bad = None;
+            for k in 0..vel.len() {
+                let i = first + k;
+                let unwrap = Vec3::new(wraps[i] as Real * lift, 0.0, 0.0);
+                let (v1, w1) = balance_velocities(sys, p.species[i], p.quat[i], p.pos[i].y, pf, i);
+                let v1 = v1 + unwrap;
+                pos[k] += (vel[k] + v1) * (0.5 * dt);
+                quat[k] = trapezoid_quat(quat[k], &omega[k], p.quat[i], &w1, dt);
+                (vel[k], omega[k]) = (v1, w1);
+                let _ = sys.boxx.wrap(&mut pos[k], &mut vel[k]);
+                if bad.is_none() && !finite(&pos[k], &vel[k], &omega[k]) {
+                    bad = Some(i);
+                }
             }
-            self.backend.executor().run_tasks(&mut tasks);
-        }
+            bad
+        };
+        let data = self.state.parts_mut();
+        let bad = for_chunks(self.backend.executor(), data, (0, n, chunk), &body, &Option::or);
         self.forces_valid = false;
-        bad.into_iter().flatten().next()
+        bad
     }
 
     /// Runs `steps` steps, calling `observer` with a sample before every step whose index is a

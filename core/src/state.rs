@@ -22,18 +22,15 @@ pub struct State {
     pub species: Vec<u16>,
 }
 
-/// One chunk of [`State::chunks_mut`]: `((pos, quat), (vel, omega))`.
-pub(crate) type StateChunk<'a> =
+/// Positions, orientations, velocities and angular velocities, `((pos, quat), (vel, omega))`:
+/// one [`crate::executor::Split`] for the integrators' chunked loops.
+pub(crate) type StateParts<'a> =
     ((&'a mut [Vec3], &'a mut [Quat]), (&'a mut [Vec3], &'a mut [Vec3]));
 
 impl State {
-    /// Positions, orientations, velocities and angular velocities in chunks of `chunk`
-    /// particles, for the integrators' parallel loops.
-    pub(crate) fn chunks_mut(&mut self, chunk: usize) -> impl Iterator<Item = StateChunk<'_>> {
-        self.pos
-            .chunks_mut(chunk)
-            .zip(self.quat.chunks_mut(chunk))
-            .zip(self.vel.chunks_mut(chunk).zip(self.omega.chunks_mut(chunk)))
+    /// The per-particle arrays that the integrators change, as [`StateParts`].
+    pub(crate) fn parts_mut(&mut self) -> StateParts<'_> {
+        ((&mut self.pos, &mut self.quat), (&mut self.vel, &mut self.omega))
     }
 
     /// Number of particles.
