@@ -231,9 +231,10 @@ impl Segments {
         let (count, now) = (particles.len() - 1, *passes);
         // The chunks of every segment, in list order, each with its own slot for the results
         // of a thief; `chunk_at[s]..chunk_at[s + 1]` are segment `s`'s.
-        let mut chunk_at = Vec::with_capacity(count + 1);
-        let mut chunks = Vec::new();
+        // (At most one more chunk per segment than the list has; no growth inside the step.)
         found.resize_with(list.pairs().len().div_ceil(CHUNK) + count, Vec::new);
+        let mut chunk_at = Vec::with_capacity(count + 1);
+        let mut chunks = Vec::with_capacity(found.len());
         let (mut es, mut fs) = (list.pairs_mut(), &mut found[..]);
         for s in 0..count {
             chunk_at.push(chunks.len());

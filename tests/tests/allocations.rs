@@ -69,8 +69,8 @@ fn steps_on_the_calling_thread_allocate_nothing() {
     }
 }
 
-/// On two threads the parallel pair passes allocate their schedule: a few blocks per force
-/// evaluation (not per pair or particle; 1.7 a step measured at N = 1024).
+/// On two threads the parallel pair passes allocate their schedule: a few small vectors per
+/// force evaluation (six on the segmented pass), not per pair or particle.
 #[test]
 fn parallel_steps_allocate_a_bounded_schedule() {
     let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
