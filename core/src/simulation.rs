@@ -145,9 +145,6 @@ fn evaluate(
     totals
 }
 
-/// The rotational half kicks of the chunk of particles `first..` in lanes of `L` (see
-/// [`RigidL`]), from chunk index `from`; each returns the index where a call with narrower
-/// lanes goes on (the particles left over).
 /// What a chunk of the velocity-Verlet loop changes: the state's arrays, then the body-frame
 /// angular momenta and the predicted state's arrays.
 type Parts<'a> = (StateParts<'a>, (&'a mut [Vec3], StateParts<'a>));
@@ -160,6 +157,9 @@ type Outcome = (Option<usize>, (Real, Real));
 /// of the predicted positions and the predicted state's arrays.
 type Predictor<'a> = ((&'a mut [Vec3], &'a mut [Vec3]), (&'a mut [i32], StateParts<'a>));
 
+/// The rotational half kicks of the chunk of particles `first..` in lanes of `L` (see
+/// [`RigidL`]), from chunk index `from`; each returns the index where a call with narrower
+/// lanes goes on (the particles left over).
 struct Kick<'a> {
     rigid: &'a [Rigid],
     species: &'a [u16],
@@ -660,9 +660,8 @@ impl Simulation {
         let measure = self.list.particles() == n;
         let (sys, f, rigid, list) = (&self.sys, &self.forces, &self.rigid, &self.list);
         let (s, p) = (&mut self.state, &mut self.pred);
-        let species = &s.species[..];
-        let state = ((&mut s.pos[..], &mut s.quat[..]), (&mut s.vel[..], &mut s.omega[..]));
-        let data = (state, (&mut self.spin[..], p.parts_mut()));
+        let (state, species) = s.parts_mut();
+        let data = (state, (&mut self.spin[..], p.parts_mut().0));
         // Per chunk: the first particle that is not finite, and the two largest displacements.
         let body = |first: usize, (((pos, quat), (vel, omega)), (spin, pred)): Parts<'_>| {
             let (((ppos, pquat), (pvel, pomega)), mut bad, mut top) = (pred, None, (0.0, 0.0));
@@ -736,7 +735,7 @@ impl Simulation {
             let (sys, f, list) = (&self.sys, &self.forces, &self.list);
             let (s, p) = (&mut self.state, &mut self.pred);
             let (species, pos, quat) = (&s.species, &s.pos, &s.quat);
-            let data = ((&mut s.vel[..], &mut s.omega[..]), (&mut self.wraps[..], p.parts_mut()));
+            let data = ((&mut s.vel[..], &mut s.omega[..]), (&mut self.wraps[..], p.parts_mut().0));
             let body = |first: usize, ((vel, omega), (wraps, pred)): Predictor<'_>| {
                 let ((ppos, pquat), (pvel, pomega)) = pred;
                 for k in 0..vel.len() {
@@ -786,7 +785,7 @@ impl Simulation {
             }
             bad
         };
-        let data = self.state.parts_mut();
+        let data = self.state.parts_mut().0;
         let bad = for_chunks(self.backend.executor(), data, (0, n, chunk), &body, &Option::or);
         self.forces_valid = false;
         bad

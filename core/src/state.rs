@@ -28,9 +28,10 @@ pub(crate) type StateParts<'a> =
     ((&'a mut [Vec3], &'a mut [Quat]), (&'a mut [Vec3], &'a mut [Vec3]));
 
 impl State {
-    /// The per-particle arrays that the integrators change, as [`StateParts`].
-    pub(crate) fn parts_mut(&mut self) -> StateParts<'_> {
-        ((&mut self.pos, &mut self.quat), (&mut self.vel, &mut self.omega))
+    /// The per-particle arrays that the integrators change, as [`StateParts`], and the
+    /// species, which they read.
+    pub(crate) fn parts_mut(&mut self) -> (StateParts<'_>, &[u16]) {
+        (((&mut self.pos, &mut self.quat), (&mut self.vel, &mut self.omega)), &self.species)
     }
 
     /// Number of particles.
