@@ -75,9 +75,10 @@ impl<A: Split, B: Split> Split for (A, B) {
     }
 }
 
-/// Runs `body(first, part)` for each chunk of `chunk` particles (the last may be shorter) of
-/// `data`, which holds `len` particles from particle `start`: `first` is the chunk's first
-/// particle and `part` its share of `data`. The chunks run on `exec`, halved by
+/// Runs `body(first, part)` for each chunk of `chunk` particles (the last may be shorter; a
+/// `chunk` of 0 counts as 1) of `data`, which holds `len` particles from particle `start`:
+/// `first` is the chunk's first particle and `part` its share of `data`; with `len == 0`,
+/// once on the empty data. The chunks run on `exec`, halved by
 /// [`Executor::join`] (no allocation), and their results are merged in a fixed binary tree,
 /// left before right, so with an associative `merge` the result is that of a fold in chunk
 /// order, whatever the threads.
@@ -88,7 +89,8 @@ pub fn for_chunks<D: Split, R: Send>(
     body: &(impl Fn(usize, D) -> R + Sync),
     merge: &(impl Fn(R, R) -> R + Sync),
 ) -> R {
-    let chunks = len.div_ceil(chunk.max(1));
+    let chunk = chunk.max(1);
+    let chunks = len.div_ceil(chunk);
     if chunks <= 1 {
         return body(start, data);
     }
@@ -114,21 +116,21 @@ mod tests {
     use super::*;
     use alloc::vec::Vec;
 
-    /// Contract of [`for_chunks`]: every particle is visited once, in chunks of `chunk` that
-    /// start at `start + k chunk` and carry their own share of the data, and the merged result
-    /// is the fold in chunk order (here a concatenation, which is associative but not
-    /// commutative, so a wrong order shows).
+    /// Contract of [`for_chunks`]: every particle is visited once, in chunks of `chunk` (0
+    /// taken as 1) that start at `start + k chunk` and carry their own share of the data, and
+    /// the merged result is the fold in chunk order (here a concatenation, which is
+    /// associative but not commutative, so a wrong order shows).
     #[test]
     fn chunks_cover_every_particle_once_and_merge_in_order() {
-        for (len, chunk) in [(0, 4), (1, 4), (7, 1), (8, 4), (9, 4), (33, 8), (5, 100)] {
-            let mut marks = alloc::vec![0u32; len];
+        for (len, chunk) in [(0, 4), (1, 4), (7, 1), (8, 4), (9, 4), (33, 8), (5, 100), (3, 0)] {
+            let (mut marks, size) = (alloc::vec![0u32; len], chunk.max(1));
             let ids: Vec<usize> = (0..len).collect();
             let got = for_chunks(
                 &Sequential,
                 (&mut marks[..], &ids[..]),
                 (10, len, chunk),
                 &|first, (m, id): (&mut [u32], &[usize])| {
-                    assert!(m.len() <= chunk && (first - 10) % chunk == 0);
+                    assert!(m.len() <= size && (first - 10) % size == 0);
                     assert!(id.first().is_none_or(|&i| i + 10 == first));
                     m.iter_mut().for_each(|x| *x += 1);
                     alloc::vec![first]
@@ -139,8 +141,7 @@ mod tests {
                 },
             );
             assert!(marks.iter().all(|&x| x == 1), "len {len}, chunk {chunk}");
-            let want: Vec<usize> =
-                (0..len.div_ceil(chunk).max(1)).map(|k| 10 + k * chunk).collect();
+            let want: Vec<usize> = (0..len.div_ceil(size).max(1)).map(|k| 10 + k * size).collect();
             assert_eq!(got, want, "len {len}, chunk {chunk}");
         }
     }

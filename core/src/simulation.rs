@@ -637,7 +637,7 @@ impl Simulation {
     }
 
     /// The per-particle loops of velocity Verlet, as [`crate::executor::Executor::split`]
-    /// chunks through [`crate::executor::Executor::run_tasks`] (every particle's arithmetic is
+    /// chunks through [`crate::executor::for_chunks`] (every particle's arithmetic is
     /// the same for any split): the second half kick with the forces of the new state, checking
     /// that each particle is finite after it, then the first half kick, drift and free
     /// rotation of a step, which write the predicted state the forces are evaluated at.
@@ -716,7 +716,7 @@ impl Simulation {
     }
 
     /// Heun's method for overdamped dynamics (two force evaluations). The per-particle loops
-    /// run as chunks through [`crate::executor::Executor::run_tasks`], as in [`Simulation::verlet_step`].
+    /// run as chunks through [`crate::executor::for_chunks`], as in [`Simulation::verlet_step`].
     /// Returns the first particle whose position or velocities are not finite after the step.
     fn heun_step(&mut self) -> Option<usize> {
         let n = self.state.len();

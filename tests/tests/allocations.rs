@@ -1,29 +1,31 @@
 //! Contract: a step allocates nothing on the heap once a simulation has taken its first
 //! steps (its buffers are sized then), for the backends that run on the calling thread
 //! (`serial`, `simd`, and `rayon`, `rayon-simd` on one thread), inertial and overdamped, with
-//! the steps whose totals are summed for a sample and the list rebuilds among them. The
-//! parallel backends on more threads allocate their pair pass's schedule (a few vectors per
-//! force evaluation); that bound is tested too.
+//! a run's sampling schedule (steps that sum only the overlap guard, and sampled steps that
+//! sum every total) and list rebuilds among them. The integrator's chunked loops on a thread
+//! pool allocate nothing either. The parallel backends on more threads allocate their pair
+//! pass's schedule, a few small vectors per force evaluation; that bound is tested too.
 //!
-//! The counting allocator is this test binary's global allocator only.
+//! The counting allocator is this binary's global allocator, and the checks run one after
+//! another from `main` (no test harness, whose own thread would allocate as it reports).
 
-use spherojam_backends::BackendKind;
+use spherojam_backends::{BackendKind, RayonExecutor};
+use spherojam_core::backend::{Executor, for_chunks};
 use spherojam_core::{
     DEFAULT_DT, DEFAULT_SKIN, Dissipation, Dynamics, Mixture, Model, NeighborList, Simulation,
     sheared_mixture,
 };
 use stats_alloc::{INSTRUMENTED_SYSTEM, Region, StatsAlloc};
 use std::alloc::System;
-use std::sync::Mutex;
 
 #[global_allocator]
 static GLOBAL: &StatsAlloc<System> = &INSTRUMENTED_SYSTEM;
 
-/// The counts are global: the tests of this binary take turns.
-static TURN: Mutex<()> = Mutex::new(());
+/// Steps between samples (a run's `sample_every`).
+const EVERY: u64 = 50;
 
 /// A sheared mixture of `n` particles at a shear rate that rebuilds its list every few dozen
-/// steps.
+/// steps, sampled every [`EVERY`] steps.
 fn simulation(n: usize, kind: BackendKind, threads: usize, dynamics: Dynamics) -> Simulation {
     let model = match dynamics {
         Dynamics::Inertial => Model::default(),
@@ -31,53 +33,90 @@ fn simulation(n: usize, kind: BackendKind, threads: usize, dynamics: Dynamics) -
     };
     let (sys, state) = sheared_mixture(&Mixture::new(n, 0.66, 1.3), model, 1e-2, 5).unwrap();
     let list = NeighborList::new(DEFAULT_SKIN);
-    Simulation::new(sys, state, list, kind.make(threads), DEFAULT_DT, dynamics).unwrap()
+    let mut sim =
+        Simulation::new(sys, state, list, kind.make(threads), DEFAULT_DT, dynamics).unwrap();
+    sim.set_sampling(EVERY, u64::MAX);
+    sim
 }
 
-/// Allocations (and reallocations) during `steps` steps, in batches of `batch` as a run takes
-/// them between samples (the last step of a batch sums every total), and the list builds.
-fn allocations(sim: &mut Simulation, steps: u64, batch: u64) -> (usize, u64) {
+/// Allocations (and reallocations) during `steps` steps, in batches of [`EVERY`] as a run
+/// takes them between samples, and the list builds among them.
+fn allocations(sim: &mut Simulation, steps: u64) -> (usize, u64) {
     let builds = sim.list.builds();
     let region = Region::new(GLOBAL);
-    for _ in 0..steps / batch {
-        sim.steps(batch).unwrap();
+    for _ in 0..steps / EVERY {
+        sim.steps(EVERY).unwrap();
     }
     let change = region.change();
     (change.allocations + change.reallocations, sim.list.builds() - builds)
 }
 
-#[test]
 fn steps_on_the_calling_thread_allocate_nothing() {
-    let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
-    let one_thread = [
-        (BackendKind::Serial, 1),
-        (BackendKind::Simd, 1),
-        (BackendKind::Rayon, 1),
-        (BackendKind::RayonSimd, 1),
-    ];
+    let one_thread =
+        [BackendKind::Serial, BackendKind::Simd, BackendKind::Rayon, BackendKind::RayonSimd];
     for dynamics in [Dynamics::Inertial, Dynamics::Overdamped] {
-        for (n, (kind, threads)) in [64, 1024].into_iter().flat_map(|n| one_thread.map(|k| (n, k)))
-        {
-            let mut sim = simulation(n, kind, threads, dynamics);
+        for (n, kind) in [64, 1024].into_iter().flat_map(|n| one_thread.map(|k| (n, k))) {
+            let mut sim = simulation(n, kind, 1, dynamics);
             // Sizes the buffers: the first evaluation, a sample's totals, a rebuild.
-            let _ = allocations(&mut sim, 200, 50);
-            let (allocs, builds) = allocations(&mut sim, 300, 50);
-            let what = format!("{} on {threads} thread, N = {n}, {dynamics:?}", kind.name());
+            let _ = allocations(&mut sim, 200);
+            let (allocs, builds) = allocations(&mut sim, 300);
+            let what = format!("{} on one thread, N = {n}, {dynamics:?}", kind.name());
             assert!(builds >= 1, "{what}: the window must hold a list rebuild");
             assert_eq!(allocs, 0, "{what}: {allocs} allocations in 300 steps");
         }
     }
 }
 
+/// The integrator's loops on a two-thread pool, from one of its threads as a step runs
+/// ([`Executor::entry`]): eight chunks halved through `join`. (A call from outside the pool
+/// hands its job over through rayon's injector queue, which allocates a block every 63 jobs:
+/// once per batch of steps, not per step.)
+fn chunked_loops_on_a_pool_allocate_nothing() {
+    let exec = RayonExecutor::new(2);
+    let mut data = vec![1.0f64; 4096];
+    let pass = |data: &mut [f64]| {
+        let body = |first: usize, part: &mut [f64]| {
+            part.iter_mut().for_each(|x| *x *= 1.0 + 1e-9);
+            first + part.len()
+        };
+        for_chunks(&exec, data, (0, 4096, 512), &body, &usize::max)
+    };
+    let entry = exec.entry(data.len()).expect("a pool thread for 4096 particles");
+    let mut allocs = None;
+    entry.run(&mut || {
+        // (Warm-up: the pool's threads allocate as they start.)
+        for _ in 0..1000 {
+            assert_eq!(pass(&mut data), 4096);
+        }
+        let region = Region::new(GLOBAL);
+        for _ in 0..100 {
+            pass(&mut data);
+        }
+        let change = region.change();
+        allocs = Some(change.allocations + change.reallocations);
+    });
+    let allocs = allocs.expect("the entry ran");
+    assert_eq!(allocs, 0, "for_chunks on a pool: {allocs} allocations in 100 passes");
+}
+
 /// On two threads the parallel pair passes allocate their schedule: a few small vectors per
-/// force evaluation (six on the segmented pass), not per pair or particle.
-#[test]
+/// force evaluation (six on the segmented pass of the guard-only steps), not per pair or
+/// particle; the integrator's loops add none.
 fn parallel_steps_allocate_a_bounded_schedule() {
-    let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
     for kind in [BackendKind::Rayon, BackendKind::RayonSimd] {
         let mut sim = simulation(1024, kind, 2, Dynamics::Inertial);
-        let _ = allocations(&mut sim, 200, 50);
-        let (allocs, _) = allocations(&mut sim, 300, 50);
-        assert!(allocs <= 8 * 300, "{}: {allocs} allocations in 300 steps", kind.name());
+        let _ = allocations(&mut sim, 200);
+        let (allocs, builds) = allocations(&mut sim, 300);
+        // The parallel rebuilds' per-thread pair vectors come on top (about 50 a build;
+        // 2000-2070 allocations in all measured, with 6 builds).
+        let bound = 6 * 300 + 100 * builds as usize;
+        assert!(allocs <= bound, "{}: {allocs} allocations in 300 steps", kind.name());
     }
+}
+
+fn main() {
+    steps_on_the_calling_thread_allocate_nothing();
+    chunked_loops_on_a_pool_allocate_nothing();
+    parallel_steps_allocate_a_bounded_schedule();
+    println!("allocations: 3 checks passed");
 }
