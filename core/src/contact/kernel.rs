@@ -270,9 +270,9 @@ impl<L: Lane> SpheroidL<L> {
     }
 }
 
-/// The invariants of a pair and the coefficients of `s, p, q` in `l` (see
-/// [`super::spheroid`]); [`Invariants::LEN`] lanes, which the pair pipeline keeps in columns
-/// between the stages of its solve ([`Invariants::to_lanes`]).
+/// The invariants of a pair and the coefficients of `s, p, q` in `l` (see the module doc of
+/// `contact/spheroid.rs`); [`Invariants::LEN`] lanes, which the pair pipeline keeps in
+/// columns between the stages of its solve ([`Invariants::to_lanes`]).
 #[derive(Clone, Copy, Debug)]
 pub struct Invariants<L> {
     rr: L,
