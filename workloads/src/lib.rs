@@ -7,6 +7,8 @@
 //! `1e-4` would take 2e5 steps (hours at N = 16384), so the states are sheared to strain 1 at
 //! `1e-2` and then for 400 steps at `1e-4` to adapt the velocities to the benchmark's rate.
 
+pub mod probe;
+
 use spherojam_backends::BackendKind;
 use spherojam_core::ListState;
 use spherojam_core::Simulation;

@@ -3,7 +3,10 @@
 //! particle and resident memory, for choosing a backend on an HPC node; and a second table of
 //! what a step does: the pair pipeline's counters on the state (prefilter survivors, contacts,
 //! evaluations per candidate and per vector, idle lanes), list rebuilds per 1000 steps, and
-//! the time of a step split into force evaluation, list upkeep and the integrator.
+//! the time of a step split into force evaluation, list upkeep and the integrator. Before
+//! and after the tables it probes the machine's state on the calling thread
+//! ([`spherojam_workloads::probe`]: the clock, and the share of the vector units), since a
+//! shared VM's speed changes within minutes.
 //!
 //! States are the cached sheared steady states of `spherojam-workloads` (prolate, alpha = 1.3,
 //! phi = 0.66, CD, gamma_dot = 1e-4), generated on first use under the cache directory (`SPHEROJAM_CACHE`, else
@@ -18,9 +21,13 @@ use spherojam_core::backend::lane::Lane;
 use spherojam_core::backend::{Frames, SpheroidFrames};
 use spherojam_core::backend::{Pipeline, PipelineStats, STAGES};
 use spherojam_core::math::Vec3;
+use spherojam_workloads::probe::Probe;
 use spherojam_workloads::{Packing, bench_simulation};
 use std::path::PathBuf;
 use std::time::Instant;
+
+/// Seconds of each machine-state probe (two probes before the tables, two after).
+const PROBE_SECONDS: f64 = 0.25;
 
 /// Arguments of `spherojam bench`.
 #[derive(Debug, clap::Args)]
@@ -138,6 +145,9 @@ pub fn run(a: &BenchArgs) -> Result<(), CliError> {
         crate::cmd::run::instruction_set(),
         if a.threads == 0 { "all".to_string() } else { a.threads.to_string() }
     );
+    // The machine's state beside the table: a shared VM's speed changes within minutes.
+    let before = Probe::run(PROBE_SECONDS);
+    println!("machine before: {}", before.line());
     println!(
         "{:<12} {:>7} {:>16} {:>12} {:>10} {:>10} {:>12}",
         "backend", "N", "particle-steps/s", "steps", "pairs/N", "contacts/N", "RSS [MiB]"
@@ -180,6 +190,8 @@ pub fn run(a: &BenchArgs) -> Result<(), CliError> {
             rows.push(json!({"backend": kind.name(), "n": n, "particle_steps_per_s": rate, "steps": steps, "pairs_per_particle": pairs, "contacts_per_particle": contacts, "rss_mib": rss}));
         }
     }
+    let after = Probe::run(PROBE_SECONDS);
+    println!("machine after:  {}", after.line());
     let peak = memory_kib("VmHWM:").map(|k| k as f64 / 1024.0).unwrap_or(f64::NAN);
     println!("peak resident memory of the whole run: {peak:.1} MiB");
     println!(
@@ -218,7 +230,10 @@ pub fn run(a: &BenchArgs) -> Result<(), CliError> {
     }
     if let Some(p) = &a.json {
         let stages: Vec<_> = stages.iter().map(Stages::json).collect();
-        let v = json!({"instruction_set": crate::cmd::run::instruction_set(), "packing": packing.name(), "threads": a.threads, "rows": rows, "stages": stages, "peak_rss_mib": peak});
+        let probe =
+            |p: &Probe| json!({"divisions_per_s": p.divisions, "lane_flops_per_s": p.flops});
+        let machine = json!({"before": probe(&before), "after": probe(&after)});
+        let v = json!({"instruction_set": crate::cmd::run::instruction_set(), "packing": packing.name(), "threads": a.threads, "machine": machine, "rows": rows, "stages": stages, "peak_rss_mib": peak});
         std::fs::write(p, serde_json::to_string_pretty(&v).expect("json") + "\n")
             .map_err(|source| CliError::write(p.clone(), source))?;
     }
