@@ -3,24 +3,12 @@
 //! division chain and of the lane multiply-adds); a bad value is a one-line error with exit
 //! code 2 and no output file.
 
-use std::path::PathBuf;
-use std::process::Command;
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_spherojam"))
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir =
-        std::env::temp_dir().join(format!("spherojam-bench-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
+mod common;
+use common::{bin, scratch};
 
 #[test]
 fn json_holds_the_rows_and_the_machine_probes() {
-    let dir = scratch("json");
+    let dir = scratch("bench-json");
     let out = dir.join("bench.json");
     let st = bin()
         .args(["bench", "--n", "64", "--backend", "serial", "--threads", "1"])
@@ -49,7 +37,7 @@ fn json_holds_the_rows_and_the_machine_probes() {
 
 #[test]
 fn bad_seconds_is_a_one_line_error_and_writes_nothing() {
-    let dir = scratch("bad");
+    let dir = scratch("bench-bad");
     let out = dir.join("bench.json");
     let st =
         bin().args(["bench", "--n", "64", "--seconds=0", "--json"]).arg(&out).output().unwrap();

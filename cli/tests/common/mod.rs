@@ -1,4 +1,4 @@
-//! Helpers of the run-directory suites (`run_*.rs`): the binary, scratch directories, the
+//! Helpers of the CLI suites (`run_*.rs`, `bench_cli.rs`): the binary, scratch directories, the
 //! readers of a run's files and the small runs they share.
 #![allow(dead_code)]
 
