@@ -50,6 +50,8 @@ impl From<&PairForce> for Gather {
 pub(crate) struct Incidence {
     start: Vec<u32>,
     items: Vec<u32>,
+    /// Scratch of [`Incidence::update`]: the fill pointers of `items`.
+    fill: Vec<u32>,
     key: (u64, usize),
 }
 
@@ -71,7 +73,8 @@ impl Incidence {
         for i in 0..n {
             self.start[i + 1] += self.start[i];
         }
-        let mut fill = self.start.clone();
+        let fill = &mut self.fill;
+        fill.clone_from(&self.start);
         self.items.clear();
         self.items.resize(2 * list.pairs().len(), 0);
         for (k, e) in list.pairs().iter().enumerate() {
@@ -152,6 +155,9 @@ pub struct RayonBackend {
     ellipsoids: EllipsoidFrames,
     gather: PairResults,
     segments: Segments,
+    /// Per chunk of a parallel list build: the search's scratch and the chunk's pairs, kept
+    /// between builds.
+    parts: Vec<(Vec<u32>, Vec<PairEntry>)>,
 }
 
 impl RayonBackend {
@@ -164,6 +170,7 @@ impl RayonBackend {
             ellipsoids: EllipsoidFrames::default(),
             gather: PairResults::default(),
             segments: Segments::default(),
+            parts: Vec::new(),
         }
     }
 
@@ -188,11 +195,13 @@ impl RayonBackend {
     }
 }
 
-/// The per-pair results of a parallel pass and the incidence that gathers them per particle.
+/// The per-pair results of a parallel pass, the incidence that gathers them per particle and
+/// the blocks' totals.
 #[derive(Debug, Default)]
-struct PairResults {
-    results: Vec<Option<Gather>>,
-    incidence: Incidence,
+pub(crate) struct PairResults {
+    pub(crate) results: Vec<Option<Gather>>,
+    pub(crate) incidence: Incidence,
+    pub(crate) blocks: Vec<ForceTotals>,
 }
 
 fn parallel_pairs<F: Frames + Sync>(
@@ -204,10 +213,10 @@ fn parallel_pairs<F: Frames + Sync>(
     out: &mut ForceOutput,
     which: Totals,
 ) -> ForceTotals {
-    let PairResults { results, incidence: inc } = gather;
+    let PairResults { results, incidence: inc, blocks } = gather;
     // Every slot is overwritten below, so the buffer is not cleared.
     results.resize(pairs.len(), None);
-    let blocks: Vec<ForceTotals> = pairs
+    pairs
         .par_chunks_mut(TOTALS_BLOCK)
         .zip(results.par_chunks_mut(TOTALS_BLOCK))
         .map(|(es, rs)| {
@@ -220,9 +229,9 @@ fn parallel_pairs<F: Frames + Sync>(
             }
             t
         })
-        .collect();
+        .collect_into_vec(blocks);
     ordered_gather(results, inc, out);
-    merge_blocks(&blocks)
+    merge_blocks(blocks)
 }
 
 /// [`Frames::prepare`] on the current rayon pool.
@@ -350,20 +359,21 @@ impl ForceBackend for RayonBackend {
         }
         let grid = list.grid(state, table, boxx);
         const CHUNK: usize = 256;
-        let parts: Vec<Vec<PairEntry>> = self.pool().install(|| {
-            (0..n.div_ceil(CHUNK))
-                .into_par_iter()
-                .map(|c| {
-                    let mut scratch = Vec::new();
-                    let mut out = Vec::with_capacity(CHUNK * 8);
-                    for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
-                        grid.partners(i, state, boxx, &mut scratch, &mut out);
-                    }
-                    out
-                })
-                .collect()
+        let chunks = n.div_ceil(CHUNK);
+        if self.parts.len() < chunks {
+            self.parts.resize_with(chunks, || (Vec::new(), Vec::with_capacity(CHUNK * 8)));
+        }
+        let parts = &mut self.parts[..chunks];
+        self.exec.pool().install(|| {
+            parts.par_iter_mut().enumerate().for_each(|(c, (scratch, out))| {
+                out.clear();
+                for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
+                    grid.partners(i, state, boxx, scratch, out);
+                }
+            })
         });
-        let pairs: Vec<PairEntry> = parts.concat();
+        let mut pairs = list.spare();
+        parts.iter().for_each(|(_, out)| pairs.extend_from_slice(out));
         list.recycle(grid);
         list.finish(pairs, state, boxx);
     }

@@ -86,8 +86,21 @@ pub(crate) struct Segments {
     items: Vec<u32>,
     /// Passes run (the stamp of this pass's records).
     passes: u64,
-    /// The thieves' result slots, one per chunk, kept from pass to pass.
+    /// The thieves' result slots, one per chunk, kept from pass to pass (each with room for
+    /// a whole chunk, so that a theft never allocates).
     found: Vec<Vec<(u32, Gather)>>,
+    /// Scratch of [`Segments::update`]: each boundary particle's index in `which`, and the
+    /// fill pointers of `items`.
+    index: Vec<u32>,
+    fill: Vec<u32>,
+    /// The schedule of a pass (chunks, claims, tasks and their totals), kept empty between
+    /// passes for their allocations ([`reuse`]).
+    chunk_at: Vec<usize>,
+    claims: Vec<AtomicU64>,
+    chunks: Vec<(usize, Mutex<Chunk<'static>>)>,
+    tasks: Vec<Task<'static>>,
+    shares: Vec<Share<'static>>,
+    totals: Vec<ForceTotals>,
     /// Chunks each task first takes from the next segment (0; tests set it to make the
     /// owners replay stolen chunks).
     presteal: usize,
@@ -143,7 +156,9 @@ impl Segments {
         self.which.extend((0..n as u32).filter(|&p| self.first[p as usize] != NONE));
         // Index of each boundary particle in `which`; then a record slot for each of its
         // contributions beyond its first segment, in pair order.
-        let mut index = vec![NONE; n];
+        let index = &mut self.index;
+        index.clear();
+        index.resize(n, NONE);
         for (b, &p) in self.which.iter().enumerate() {
             index[p as usize] = b as u32;
         }
@@ -177,7 +192,8 @@ impl Segments {
         for b in 0..self.which.len() {
             self.start[b + 1] += self.start[b];
         }
-        let mut fill = self.start.clone();
+        let fill = &mut self.fill;
+        fill.clone_from(&self.start);
         self.items.clear();
         self.items.resize(records, 0);
         for (k, e) in pairs.iter().enumerate() {
@@ -226,15 +242,24 @@ impl Segments {
             passes,
             found,
             presteal,
+            chunk_at,
+            claims,
+            chunks: chunk_buf,
+            tasks: task_buf,
+            shares: share_buf,
+            totals,
             ..
         } = self;
         let (count, now) = (particles.len() - 1, *passes);
         // The chunks of every segment, in list order, each with its own slot for the results
-        // of a thief; `chunk_at[s]..chunk_at[s + 1]` are segment `s`'s.
-        // (At most one more chunk per segment than the list has; no growth inside the step.)
-        found.resize_with(list.pairs().len().div_ceil(CHUNK) + count, Vec::new);
-        let mut chunk_at = Vec::with_capacity(count + 1);
-        let mut chunks = Vec::with_capacity(found.len());
+        // of a thief; `chunk_at[s]..chunk_at[s + 1]` are segment `s`'s. (At most one more
+        // chunk per segment than the list has; the slots only grow, with room to spare.)
+        let slots = list.pairs().len().div_ceil(CHUNK) + count;
+        if found.len() < slots {
+            found.resize_with(slots + slots / 8, || Vec::with_capacity(CHUNK));
+        }
+        let mut chunks: Vec<(usize, Mutex<Chunk<'_>>)> = reuse(core::mem::take(chunk_buf));
+        chunk_at.clear();
         let (mut es, mut fs) = (list.pairs_mut(), &mut found[..]);
         for s in 0..count {
             chunk_at.push(chunks.len());
@@ -250,12 +275,13 @@ impl Segments {
         }
         chunk_at.push(chunks.len());
         // Per segment, its chunks not yet claimed: `front..back`, packed as `front | back << 32`.
-        let claims: Vec<AtomicU64> = (0..count)
-            .map(|s| AtomicU64::new(((chunk_at[s + 1] - chunk_at[s]) as u64) << 32))
-            .collect();
+        claims.clear();
+        claims.extend(
+            (0..count).map(|s| AtomicU64::new(((chunk_at[s + 1] - chunk_at[s]) as u64) << 32)),
+        );
         // Disjoint slices per segment: its particles' outputs, the accumulators of the
         // boundary particles it comes first for, and its record slots.
-        let mut tasks = Vec::with_capacity(count);
+        let mut tasks: Vec<Task<'_>> = reuse(core::mem::take(task_buf));
         let (mut f, mut t, mut c) =
             (&mut out.force[..], &mut out.torque[..], &mut out.contacts[..]);
         let (mut ac, mut rs) = (&mut acc[..], &mut records[..]);
@@ -272,11 +298,11 @@ impl Segments {
             tasks.push((s, f0, t0, c0, a0, r0));
         }
         let (first, slot, dest, presteal) = (&first[..], &slot[..], &dest[..], *presteal);
-        let (chunks, claims, chunk_at) = (&chunks[..], &claims[..], &chunk_at[..]);
+        let (work, claims, chunk_at) = (&chunks[..], &claims[..], &chunk_at[..]);
         // Solves a chunk of segment `victim` claimed from the back into its slot.
         let steal = |victim: usize| -> bool {
             let Some(k) = claim(&claims[victim], Claim::Back) else { return false };
-            let mut w = chunks[chunk_at[victim] + k].1.lock().expect("chunk");
+            let mut w = work[chunk_at[victim] + k].1.lock().expect("chunk");
             let Chunk { entries, found, totals, done } = &mut *w;
             found.clear();
             pass.run(entries, |idx, i, j, p| {
@@ -286,8 +312,8 @@ impl Segments {
             *done = true;
             true
         };
-        let totals: Vec<ForceTotals> = tasks
-            .into_par_iter()
+        tasks
+            .par_drain(..)
             .map(|(s, f, t, c, acc, rec)| {
                 // (Tests: take chunks of the next segment first, so that its owner replays.)
                 for _ in 0..presteal {
@@ -314,7 +340,7 @@ impl Segments {
                 };
                 let mut tot = ForceTotals::default();
                 // Own chunks from the front, in list order, as long as no thief took them.
-                let mine = &chunks[chunk_at[s]..chunk_at[s + 1]];
+                let mine = &work[chunk_at[s]..chunk_at[s + 1]];
                 let mut k = 0;
                 while claim(&claims[s], Claim::Front).is_some() {
                     let (at, work) = &mine[k];
@@ -346,11 +372,13 @@ impl Segments {
                 }
                 tot
             })
-            .collect();
+            .collect_into_vec(totals);
+        *task_buf = reuse(tasks);
+        *chunk_buf = reuse(chunks);
         // The boundary particles: each accumulator continued with the records of this pass in
         // increasing pair index, in even shares of the boundary particles.
         let (records, acc) = (&records[..], &acc[..]);
-        let mut tasks = Vec::with_capacity(count);
+        let mut shares: Vec<Share<'_>> = reuse(core::mem::take(share_buf));
         let (mut f, mut t, mut c) =
             (&mut out.force[..], &mut out.torque[..], &mut out.contacts[..]);
         let mut from = 0;
@@ -361,10 +389,10 @@ impl Segments {
             let (t0, t1) = core::mem::take(&mut t).split_at_mut(to - from);
             let (c0, c1) = core::mem::take(&mut c).split_at_mut(to - from);
             (f, t, c) = (f1, t1, c1);
-            tasks.push((from, lo, &which[lo..hi], f0, t0, c0));
+            shares.push((from, lo, &which[lo..hi], f0, t0, c0));
             from = to;
         }
-        tasks.into_par_iter().for_each(|(a, b0, ps, f, t, c)| {
+        shares.par_drain(..).for_each(|(a, b0, ps, f, t, c)| {
             for (b, &p) in ps.iter().enumerate() {
                 let b = b0 + b;
                 let (mut fs, mut ts, mut cs) = acc[slot[p as usize] as usize];
@@ -378,10 +406,29 @@ impl Segments {
                 (f[q], t[q], c[q]) = (fs, ts, cs);
             }
         });
+        *share_buf = reuse(shares);
         let mut total = ForceTotals::default();
         totals.iter().for_each(|x| total.merge(x));
         total
     }
+}
+
+/// A segment's task in [`Segments::scatter`]: the segment, its particles' forces, torques and
+/// contact counts, the accumulators and the record slots of its boundary particles.
+type Task<'a> =
+    (usize, &'a mut [Vec3], &'a mut [Vec3], &'a mut [u32], &'a mut [Sum], &'a mut [Record]);
+
+/// A share of the boundary pass: its first particle, its first boundary particle (an index in
+/// `which`), those boundary particles, and the outputs of its particles.
+type Share<'a> = (usize, usize, &'a [u32], &'a mut [Vec3], &'a mut [Vec3], &'a mut [u32]);
+
+/// `v` emptied, as a vector of another item type of the same layout (here: the same type with
+/// other lifetimes), keeping its allocation: the standard library collects a mapped
+/// `vec::IntoIter` in place. The pass's borrowed schedule is kept this way between passes
+/// without `unsafe` (`tests/allocations.rs` checks that nothing is allocated).
+fn reuse<T, U>(mut v: Vec<T>) -> Vec<U> {
+    v.clear();
+    v.into_iter().map(|_| unreachable!("an empty vector")).collect()
 }
 
 /// Where a segment's task scatters: its particles' outputs (`f`, `t`, `c` of one length), the
@@ -445,6 +492,7 @@ const CHUNK: usize = 256;
 
 /// A chunk of a segment: its entries and, when a thief solved it, the overlapping pairs
 /// (index in the chunk, forces) and their guard totals, which the owner then applies.
+#[derive(Debug)]
 struct Chunk<'a> {
     entries: &'a mut [PairEntry],
     found: &'a mut Vec<(u32, Gather)>,

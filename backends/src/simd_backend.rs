@@ -6,7 +6,7 @@
 //! `tests/simd_agreement.rs`; the CLI's `auto` backend choice relies on it). Systems with
 //! triaxial species fall back to the scalar general path.
 
-use crate::rayon_backend::{Gather, Incidence, merge_blocks, ordered_gather, par_prepare};
+use crate::rayon_backend::{Gather, PairResults, merge_blocks, ordered_gather, par_prepare};
 use crate::segments::{SEGMENTS_PER_THREAD, Segments, SimdPass};
 use rayon::prelude::*;
 use spherojam_core::LeesEdwards;
@@ -167,8 +167,7 @@ pub struct RayonSimdBackend {
     rayon: crate::RayonBackend,
     spheroids: SpheroidFrames,
     pipeline: Pipeline,
-    results: Vec<Option<Gather>>,
-    incidence: Incidence,
+    gather: PairResults,
     segments: Segments,
 }
 
@@ -179,8 +178,7 @@ impl RayonSimdBackend {
             rayon: crate::RayonBackend::new(threads),
             spheroids: SpheroidFrames::default(),
             pipeline: Pipeline::default(),
-            results: Vec::new(),
-            incidence: Incidence::default(),
+            gather: PairResults::default(),
             segments: Segments::default(),
         }
     }
@@ -227,14 +225,14 @@ impl ForceBackend for RayonSimdBackend {
                 });
             }
         }
-        self.incidence.update(list, state.len());
-        let RayonSimdBackend { rayon, spheroids, results, incidence, .. } = self;
+        self.gather.incidence.update(list, state.len());
+        let RayonSimdBackend { rayon, spheroids, gather, .. } = self;
+        let PairResults { results, incidence, blocks } = gather;
         rayon.pool().install(|| {
             par_prepare(spheroids, &sys.species, state);
             let frames = &spheroids.0[..];
             results.resize(list.pairs().len(), None);
-            let blocks: Vec<ForceTotals> = list
-                .pairs_mut()
+            list.pairs_mut()
                 .par_chunks_mut(TOTALS_BLOCK)
                 .zip(results.par_chunks_mut(TOTALS_BLOCK))
                 .map(|(pairs, res)| {
@@ -249,9 +247,9 @@ impl ForceBackend for RayonSimdBackend {
                     });
                     t
                 })
-                .collect();
+                .collect_into_vec(blocks);
             ordered_gather(results, incidence, out);
-            merge_blocks(&blocks)
+            merge_blocks(blocks)
         })
     }
 

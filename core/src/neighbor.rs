@@ -223,8 +223,7 @@ impl NeighborList {
     /// Builds the list from scratch in `O(N)`, carrying the `lambda` of pairs already listed.
     pub fn build(&mut self, state: &State, table: &SpeciesTable, boxx: &LeesEdwards) {
         let grid = self.grid(state, table, boxx);
-        let mut pairs = core::mem::take(&mut self.old);
-        pairs.clear();
+        let mut pairs = self.spare();
         let mut scratch = core::mem::take(&mut self.scratch);
         for i in 0..state.len() {
             grid.partners(i, state, boxx, &mut scratch, &mut pairs);
@@ -308,6 +307,14 @@ impl NeighborList {
         self.ref_pos.extend_from_slice(&state.pos);
         self.ref_strain = boxx.strain();
         self.builds += 1;
+    }
+
+    /// The buffer of the pairs that the last build replaced, emptied: a build collects its
+    /// pairs into it for [`NeighborList::finish`], so that builds do not allocate.
+    pub fn spare(&mut self) -> Vec<PairEntry> {
+        let mut pairs = core::mem::take(&mut self.old);
+        pairs.clear();
+        pairs
     }
 
     /// Returns a grid's buffers for reuse by the next build.

@@ -1,10 +1,9 @@
 //! Contract: a step allocates nothing on the heap once a simulation has taken its first
-//! steps (its buffers are sized then), for the backends that run on the calling thread
-//! (`serial`, `simd`, and `rayon`, `rayon-simd` on one thread), inertial and overdamped, with
-//! a run's sampling schedule (steps that sum only the overlap guard, and sampled steps that
-//! sum every total) and list rebuilds among them. The integrator's chunked loops on a thread
-//! pool allocate nothing either. The parallel backends on more threads allocate their pair
-//! pass's schedule, a few small vectors per force evaluation; that bound is tested too.
+//! steps (its buffers are sized then), for every backend (`serial`, `simd`, and `rayon`,
+//! `rayon-simd` on one thread and on two), inertial and overdamped, with a run's sampling
+//! schedule (steps that sum only the overlap guard, and sampled steps that sum every total)
+//! and list rebuilds among them. The integrator's chunked loops on a thread pool allocate
+//! nothing either.
 //!
 //! The counting allocator is this binary's global allocator, and the checks run one after
 //! another from `main` (no test harness, whose own thread would allocate as it reports).
@@ -99,24 +98,26 @@ fn chunked_loops_on_a_pool_allocate_nothing() {
     assert_eq!(allocs, 0, "for_chunks on a pool: {allocs} allocations in 100 passes");
 }
 
-/// On two threads the parallel pair passes allocate their schedule: a few small vectors per
-/// force evaluation (six on the segmented pass of the guard-only steps), not per pair or
-/// particle; the integrator's loops add none.
-fn parallel_steps_allocate_a_bounded_schedule() {
-    for kind in [BackendKind::Rayon, BackendKind::RayonSimd] {
-        let mut sim = simulation(1024, kind, 2, Dynamics::Inertial);
-        let _ = allocations(&mut sim, 200);
-        let (allocs, builds) = allocations(&mut sim, 300);
-        // The parallel rebuilds' per-thread pair vectors come on top (about 50 a build;
-        // 2000-2070 allocations in all measured, with 6 builds).
-        let bound = 6 * 300 + 100 * builds as usize;
-        assert!(allocs <= bound, "{}: {allocs} allocations in 300 steps", kind.name());
+/// On two threads too: the parallel pair passes (the segmented scatter of the guard-only steps
+/// with its stealing, the ordered gather of the sampled ones), the integrator's loops and the
+/// parallel list builds keep their buffers, so a step allocates nothing. (This failed before
+/// the pair passes kept their schedules: about 2000 allocations in 300 steps with 6 builds.)
+fn steps_on_two_threads_allocate_nothing() {
+    for dynamics in [Dynamics::Inertial, Dynamics::Overdamped] {
+        for kind in [BackendKind::Rayon, BackendKind::RayonSimd] {
+            let mut sim = simulation(1024, kind, 2, dynamics);
+            let _ = allocations(&mut sim, 200);
+            let (allocs, builds) = allocations(&mut sim, 300);
+            let what = format!("{} on two threads, N = 1024, {dynamics:?}", kind.name());
+            assert!(builds >= 1, "{what}: the window must hold a list rebuild");
+            assert_eq!(allocs, 0, "{what}: {allocs} allocations in 300 steps");
+        }
     }
 }
 
 fn main() {
     steps_on_the_calling_thread_allocate_nothing();
     chunked_loops_on_a_pool_allocate_nothing();
-    parallel_steps_allocate_a_bounded_schedule();
+    steps_on_two_threads_allocate_nothing();
     println!("allocations: 3 checks passed");
 }
