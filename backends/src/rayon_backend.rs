@@ -156,7 +156,7 @@ pub struct RayonBackend {
     gather: PairResults,
     segments: Segments,
     /// Per chunk of a parallel list build: the search's scratch and the chunk's pairs, kept
-    /// between builds.
+    /// between builds (about one more copy of the list).
     parts: Vec<(Vec<u32>, Vec<PairEntry>)>,
 }
 
@@ -313,17 +313,18 @@ impl ForceBackend for RayonBackend {
             // Steps off the sampling schedule: the segmented scatter.
             self.segments.update(list, state.len(), SEGMENTS_PER_THREAD * self.threads());
             if self.segments.usable() {
-                let RayonBackend { exec, spheroids: sf, ellipsoids: ef, segments, .. } = self;
-                let n = state.len();
+                let RayonBackend { exec, spheroids: sf, ellipsoids: ef, segments, gather, .. } =
+                    self;
+                let (n, res) = (state.len(), &mut gather.results);
                 return exec.pool().install(|| {
                     if spheroids {
                         par_prepare(sf, &sys.species, state);
                         let pass = ScalarPass { frames: &*sf, sys, state };
-                        segments.scatter(&pass, n, list, out)
+                        segments.scatter(&pass, n, list, res, out)
                     } else {
                         par_prepare(ef, &sys.species, state);
                         let pass = ScalarPass { frames: &*ef, sys, state };
-                        segments.scatter(&pass, n, list, out)
+                        segments.scatter(&pass, n, list, res, out)
                     }
                 });
             }

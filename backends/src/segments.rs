@@ -86,15 +86,13 @@ pub(crate) struct Segments {
     items: Vec<u32>,
     /// Passes run (the stamp of this pass's records).
     passes: u64,
-    /// The thieves' result slots, one per chunk, kept from pass to pass (each with room for
-    /// a whole chunk, so that a theft never allocates).
-    found: Vec<Vec<(u32, Gather)>>,
     /// Scratch of [`Segments::update`]: each boundary particle's index in `which`, and the
     /// fill pointers of `items`.
     index: Vec<u32>,
     fill: Vec<u32>,
-    /// The schedule of a pass (chunks, claims, tasks and their totals), kept empty between
-    /// passes for their allocations ([`reuse`]).
+    /// The schedule of a pass, kept for its allocations: the chunk table, the claims, the
+    /// chunks, the tasks and shares (these three borrow the pass's data, so they are kept
+    /// empty, through [`reuse`]) and the tasks' totals.
     chunk_at: Vec<usize>,
     claims: Vec<AtomicU64>,
     chunks: Vec<(usize, Mutex<Chunk<'static>>)>,
@@ -215,13 +213,15 @@ impl Segments {
     /// The pair pass of the guard-only evaluation of `n` particles on the current rayon pool:
     /// `pass` per segment with the direct scatter (chunks stolen from its back applied by its
     /// owner in order), then the boundary particles' sums continued in pair order, split
-    /// evenly over as many tasks as there are segments. Writes every entry of `out`; returns
-    /// the guard's totals.
+    /// evenly over as many tasks as there are segments. A stolen chunk's pair results go to
+    /// its entries' slots of `results` (the per-pair buffer of the sampled steps' gather,
+    /// resized to the list). Writes every entry of `out`; returns the guard's totals.
     pub(crate) fn scatter(
         &mut self,
         pass: &(impl SegmentPass + Sync),
         n: usize,
         list: &mut NeighborList,
+        results: &mut Vec<Option<Gather>>,
         out: &mut ForceOutput,
     ) -> ForceTotals {
         out.resize(n);
@@ -240,7 +240,6 @@ impl Segments {
             start,
             items,
             passes,
-            found,
             presteal,
             chunk_at,
             claims,
@@ -251,26 +250,23 @@ impl Segments {
             ..
         } = self;
         let (count, now) = (particles.len() - 1, *passes);
-        // The chunks of every segment, in list order, each with its own slot for the results
-        // of a thief; `chunk_at[s]..chunk_at[s + 1]` are segment `s`'s. (At most one more
-        // chunk per segment than the list has; the slots only grow, with room to spare.)
-        let slots = list.pairs().len().div_ceil(CHUNK) + count;
-        if found.len() < slots {
-            found.resize_with(slots + slots / 8, || Vec::with_capacity(CHUNK));
-        }
+        // The chunks of every segment, in list order, each with its entries' slots of
+        // `results` for a thief; `chunk_at[s]..chunk_at[s + 1]` are segment `s`'s.
+        results.resize(list.pairs().len(), None);
         let mut chunks: Vec<(usize, Mutex<Chunk<'_>>)> = reuse(core::mem::take(chunk_buf));
         chunk_at.clear();
-        let (mut es, mut fs) = (list.pairs_mut(), &mut found[..]);
+        let (mut es, mut rs) = (list.pairs_mut(), &mut results[..]);
         for s in 0..count {
             chunk_at.push(chunks.len());
-            let (e0, e1) = core::mem::take(&mut es).split_at_mut(cuts[s + 1] - cuts[s]);
-            es = e1;
-            for (k, entries) in e0.chunks_mut(CHUNK).enumerate() {
-                let (f0, f1) = core::mem::take(&mut fs).split_first_mut().expect("a slot");
-                fs = f1;
-                let work =
-                    Chunk { entries, found: f0, totals: ForceTotals::default(), done: false };
-                chunks.push((k * CHUNK, Mutex::new(work)));
+            let len = cuts[s + 1] - cuts[s];
+            let (e0, e1) = core::mem::take(&mut es).split_at_mut(len);
+            let (r0, r1) = core::mem::take(&mut rs).split_at_mut(len);
+            (es, rs) = (e1, r1);
+            for (k, (entries, results)) in
+                e0.chunks_mut(CHUNK).zip(r0.chunks_mut(CHUNK)).enumerate()
+            {
+                let chunk = Chunk { entries, results, totals: ForceTotals::default(), done: false };
+                chunks.push((k * CHUNK, Mutex::new(chunk)));
             }
         }
         chunk_at.push(chunks.len());
@@ -298,16 +294,16 @@ impl Segments {
             tasks.push((s, f0, t0, c0, a0, r0));
         }
         let (first, slot, dest, presteal) = (&first[..], &slot[..], &dest[..], *presteal);
-        let (work, claims, chunk_at) = (&chunks[..], &claims[..], &chunk_at[..]);
-        // Solves a chunk of segment `victim` claimed from the back into its slot.
+        let (table, claims, chunk_at) = (&chunks[..], &claims[..], &chunk_at[..]);
+        // Solves a chunk of segment `victim` claimed from the back into its results.
         let steal = |victim: usize| -> bool {
             let Some(k) = claim(&claims[victim], Claim::Back) else { return false };
-            let mut w = work[chunk_at[victim] + k].1.lock().expect("chunk");
-            let Chunk { entries, found, totals, done } = &mut *w;
-            found.clear();
+            let mut w = table[chunk_at[victim] + k].1.lock().expect("chunk");
+            let Chunk { entries, results, totals, done } = &mut *w;
+            results.fill(None);
             pass.run(entries, |idx, i, j, p| {
                 totals.add(p, i, j, Totals::Guard);
-                found.push((idx as u32, Gather::from(p)));
+                results[idx] = Some(Gather::from(p));
             });
             *done = true;
             true
@@ -340,7 +336,7 @@ impl Segments {
                 };
                 let mut tot = ForceTotals::default();
                 // Own chunks from the front, in list order, as long as no thief took them.
-                let mine = &work[chunk_at[s]..chunk_at[s + 1]];
+                let mine = &table[chunk_at[s]..chunk_at[s + 1]];
                 let mut k = 0;
                 while claim(&claims[s], Claim::Front).is_some() {
                     let (at, work) = &mine[k];
@@ -364,9 +360,10 @@ impl Segments {
                         drop(w);
                         std::thread::yield_now();
                     };
-                    for &(idx, ref p) in w.found.iter() {
-                        let e = &w.entries[idx as usize];
-                        out.apply(at + idx as usize, e.i, e.j, (&p.f_i, &p.tau_i, &p.tau_j));
+                    for (idx, (e, r)) in w.entries.iter().zip(w.results.iter()).enumerate() {
+                        if let Some(p) = r {
+                            out.apply(at + idx, e.i, e.j, (&p.f_i, &p.tau_i, &p.tau_j));
+                        }
                     }
                     tot.merge(&w.totals);
                 }
@@ -490,12 +487,12 @@ impl Scatter<'_> {
 /// own segment solves chunks of another from its back (about 15 us each at N = 16384).
 const CHUNK: usize = 256;
 
-/// A chunk of a segment: its entries and, when a thief solved it, the overlapping pairs
-/// (index in the chunk, forces) and their guard totals, which the owner then applies.
+/// A chunk of a segment: its entries and, when a thief solved it, their results (the
+/// overlapping pairs' forces) and the guard totals, which the owner then applies.
 #[derive(Debug)]
 struct Chunk<'a> {
     entries: &'a mut [PairEntry],
-    found: &'a mut Vec<(u32, Gather)>,
+    results: &'a mut [Option<Gather>],
     totals: ForceTotals,
     done: bool,
 }
@@ -604,7 +601,8 @@ mod tests {
             for presteal in [0, 1, 3, 1000, 1] {
                 segments.presteal = presteal;
                 let (mut l, mut out) = (list.clone(), ForceOutput::default());
-                let t = pool.install(|| segments.scatter(&pass, n, &mut l, &mut out));
+                let mut results = Vec::new();
+                let t = pool.install(|| segments.scatter(&pass, n, &mut l, &mut results, &mut out));
                 let what = format!("{count} segments, {presteal} stolen first");
                 assert!(bits(&out.force) == bits(&ref_out.force), "{what}: forces");
                 assert!(bits(&out.torque) == bits(&ref_out.torque), "{what}: torques");

@@ -217,11 +217,11 @@ impl ForceBackend for RayonSimdBackend {
             // Steps off the sampling schedule: the segmented scatter.
             self.segments.update(list, state.len(), SEGMENTS_PER_THREAD * self.threads());
             if self.segments.usable() {
-                let RayonSimdBackend { rayon, spheroids, segments, .. } = self;
+                let RayonSimdBackend { rayon, spheroids, segments, gather, .. } = self;
                 return rayon.pool().install(|| {
                     par_prepare(spheroids, &sys.species, state);
                     let pass = SimdPass { pipeline: &PIPELINE, frames: &spheroids.0, sys, state };
-                    segments.scatter(&pass, state.len(), list, out)
+                    segments.scatter(&pass, state.len(), list, &mut gather.results, out)
                 });
             }
         }
