@@ -50,16 +50,23 @@ fn allocations(sim: &mut Simulation, steps: u64) -> (usize, u64) {
     (change.allocations + change.reallocations, sim.list.builds() - builds)
 }
 
-fn steps_on_the_calling_thread_allocate_nothing() {
+/// Every backend on one thread at N = 64 and 1024, and the parallel ones on two threads at
+/// N = 1024, where their pair passes (the segmented scatter of the guard-only steps with its
+/// stealing, the ordered gather of the sampled ones), the integrator's loops and the list
+/// builds run on the pool. (On two threads this failed before the pair passes kept their
+/// schedules: about 2000 allocations in 300 steps with 6 builds.)
+fn steps_allocate_nothing() {
+    use BackendKind::{Rayon, RayonSimd, Serial, Simd};
     let one_thread =
-        [BackendKind::Serial, BackendKind::Simd, BackendKind::Rayon, BackendKind::RayonSimd];
+        [64, 1024].into_iter().flat_map(|n| [Serial, Simd, Rayon, RayonSimd].map(|k| (1, n, k)));
+    let cases: Vec<_> = one_thread.chain([(2, 1024, Rayon), (2, 1024, RayonSimd)]).collect();
     for dynamics in [Dynamics::Inertial, Dynamics::Overdamped] {
-        for (n, kind) in [64, 1024].into_iter().flat_map(|n| one_thread.map(|k| (n, k))) {
-            let mut sim = simulation(n, kind, 1, dynamics);
+        for &(threads, n, kind) in &cases {
+            let mut sim = simulation(n, kind, threads, dynamics);
             // Sizes the buffers: the first evaluation, a sample's totals, a rebuild.
             let _ = allocations(&mut sim, 200);
             let (allocs, builds) = allocations(&mut sim, 300);
-            let what = format!("{} on one thread, N = {n}, {dynamics:?}", kind.name());
+            let what = format!("{} on {threads} thread(s), N = {n}, {dynamics:?}", kind.name());
             assert!(builds >= 1, "{what}: the window must hold a list rebuild");
             assert_eq!(allocs, 0, "{what}: {allocs} allocations in 300 steps");
         }
@@ -98,26 +105,8 @@ fn chunked_loops_on_a_pool_allocate_nothing() {
     assert_eq!(allocs, 0, "for_chunks on a pool: {allocs} allocations in 100 passes");
 }
 
-/// On two threads too: the parallel pair passes (the segmented scatter of the guard-only steps
-/// with its stealing, the ordered gather of the sampled ones), the integrator's loops and the
-/// parallel list builds keep their buffers, so a step allocates nothing. (This failed before
-/// the pair passes kept their schedules: about 2000 allocations in 300 steps with 6 builds.)
-fn steps_on_two_threads_allocate_nothing() {
-    for dynamics in [Dynamics::Inertial, Dynamics::Overdamped] {
-        for kind in [BackendKind::Rayon, BackendKind::RayonSimd] {
-            let mut sim = simulation(1024, kind, 2, dynamics);
-            let _ = allocations(&mut sim, 200);
-            let (allocs, builds) = allocations(&mut sim, 300);
-            let what = format!("{} on two threads, N = 1024, {dynamics:?}", kind.name());
-            assert!(builds >= 1, "{what}: the window must hold a list rebuild");
-            assert_eq!(allocs, 0, "{what}: {allocs} allocations in 300 steps");
-        }
-    }
-}
-
 fn main() {
-    steps_on_the_calling_thread_allocate_nothing();
+    steps_allocate_nothing();
     chunked_loops_on_a_pool_allocate_nothing();
-    steps_on_two_threads_allocate_nothing();
-    println!("allocations: 3 checks passed");
+    println!("allocations: 2 checks passed");
 }
